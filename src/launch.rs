@@ -2133,7 +2133,7 @@ fn kill_all(procs: &mut [Proc]) {
 mod tests {
     use super::*;
     use crate::node::args as ros_args;
-    use crate::node::params::ParamValue;
+    use crate::params::ParamValue;
 
     fn file() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR"))

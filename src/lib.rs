@@ -5,7 +5,9 @@
 //! - [`cloud`]: the in-memory point cloud and the interleaved-record codec;
 //! - [`msg`]: ROS 2 wire types mirrored exactly, CDR, `.msg` definitions and schemas;
 //! - [`io`]: cloud files (PCD, PLY, plain-text x y z);
-//! - [`bag`]: rosbag2-compatible MCAP bags, streamed.
+//! - [`bag`]: rosbag2-compatible MCAP bags, streamed;
+//! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
+//!   shared by the stages and the node runtime without tying the stages to it.
 
 pub mod bag;
 pub mod camera;
@@ -15,4 +17,5 @@ pub mod io;
 pub mod launch;
 pub mod msg;
 pub mod node;
+pub mod params;
 pub mod segment;

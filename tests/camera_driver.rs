@@ -5,8 +5,8 @@ use livestock_perception::bag::{BagReader, Reliability};
 use livestock_perception::camera::driver::{self, OFFLINE_START_NS};
 use livestock_perception::cloud::Cloud;
 use livestock_perception::io::{read_cloud, write_cloud};
-use livestock_perception::node::params::{ParamOverride, ParamValue, Params};
 use livestock_perception::node::Source;
+use livestock_perception::params::{ParamOverride, ParamValue, Params};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

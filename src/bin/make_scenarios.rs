@@ -12,8 +12,8 @@
 
 use livestock_perception::bag::{BagWriter, TopicHandle};
 use livestock_perception::camera::driver;
-use livestock_perception::node::params::{ParamOverride, ParamValue, Params};
 use livestock_perception::node::{Outbox, Source};
+use livestock_perception::params::{ParamOverride, ParamValue, Params};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::ExitCode;

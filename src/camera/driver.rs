@@ -18,8 +18,8 @@ use super::sim::{SimConfig, Simulator, DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_Y
 use crate::cloud::Cloud;
 use crate::io;
 use crate::msg::{BodySize, PointCloud2, RosMessage};
-use crate::node::params::{ParamError, ParamSpec, ParamValue, Params};
 use crate::node::{args, qos, NodeInfo, Outbox, Port, Source};
+use crate::params::{ParamError, ParamSpec, ParamValue, Params};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -562,7 +562,7 @@ impl Source for CameraDriver {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::node::params::ParamOverride;
+    use crate::params::ParamOverride;
 
     fn params(overrides: &[(&str, &str)]) -> Result<Params, ParamError> {
         let o: Vec<ParamOverride> = overrides

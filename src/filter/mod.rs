@@ -29,7 +29,7 @@ mod grid;
 mod sort;
 
 use crate::cloud::Cloud;
-use crate::node::params::{ParamError, ParamSpec, ParamValue, Params};
+use crate::params::{ParamError, ParamSpec, ParamValue, Params};
 pub use crop::{crop, CropParams, FieldRange};
 pub use grid_knn::{grid_knn_denoise, GridKnnParams};
 pub use octree::{octree_reduction, OctreeParams};
@@ -431,7 +431,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::node::params::ParamOverride;
+    use crate::params::ParamOverride;
 
     fn params(overrides: &[(&str, &str)]) -> Result<Params, ParamError> {
         let o: Vec<ParamOverride> = overrides

@@ -17,7 +17,7 @@ pub mod bridge;
 pub mod dds;
 pub mod log;
 pub mod offline;
-pub mod params;
+pub use crate::params;
 
 use crate::bag::Qos;
 use crate::cloud::Cloud;

@@ -39,7 +39,7 @@ pub mod cluster;
 pub mod ransac;
 
 use crate::cloud::{Cloud, CloudError, Field};
-use crate::node::params::{ParamError, ParamSpec, ParamValue, Params};
+use crate::params::{ParamError, ParamSpec, ParamValue, Params};
 pub use cluster::{euclidean_clusters, ClusterError, ClusterParams, Clusters};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 pub use ransac::{fit_plane, least_squares_plane, AxisConstraint, PlaneFit, RansacParams, Refit};
@@ -598,7 +598,7 @@ mod tests {
 
     #[test]
     fn params_are_checked_by_name() {
-        use crate::node::params::{ParamOverride, Params};
+        use crate::params::{ParamOverride, Params};
         let specs = param_specs();
         let resolve = |set: &[(&str, &str)]| {
             let cli: Vec<ParamOverride> = set
