@@ -9,6 +9,7 @@
 //! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
 //!   shared by the stages and the node runtime without tying the stages to it.
 
+pub mod accuracy;
 pub mod bag;
 pub mod camera;
 pub mod cloud;

@@ -1,15 +1,529 @@
-//! Landmarks from the profiles, and the measurement.
+//! Landmarks from the profiles, and the measurement taken at them.
+//!
+//! In order (parameters in [`MeasureParams`]):
+//! 1. the points above the ground residue; the animal's height `h` (3rd highest point);
+//! 2. the body axis from the upper half ([`super::axis`]); the body frame `(s, t, z)`;
+//! 3. the two leg columns ([`super::profile::leg_columns`]); the **leg base** `D`, their
+//!    distance along the axis, scales every window below;
+//! 4. the head end: the end that overhangs its legs more, and is narrower in the top view
+//!    (the neck and head), weighed into `head_support`;
+//! 5. withers and hips: the 2nd highest point in windows about the front and hind legs;
+//!    the back: the same about their midpoint;
+//! 6. the girth section just behind the front legs (half a leg thickness behind their
+//!    rear edge): chest floor (2nd lowest point), chest depth (withers minus floor),
+//!    chest width (lateral extent, when both sides were seen), heart girth (convex hull
+//!    perimeter; one side seen: completed by mirroring across the dorsal midline, see
+//!    [`super::section`]);
+//! 7. the rump section at the hips, above the trunk's underside ahead of the hind legs:
+//!    rump width (both sides seen);
+//! 8. the point of shoulder: the front outline at `shoulder_drop` of the chest depth
+//!    below the withers; where the neck covers that height (the outline jumps forward by
+//!    more than a tenth of the leg base going up), the most forward outline point below
+//!    the neck; the pin bone: the rear outline at `pin_drop` of the chest depth below the
+//!    hips. Body length is their distance.
 
-use super::{MeasureError, MeasureParams, Measurement, Species};
+use super::axis::{principal, Principal};
+use super::profile::{
+    cap_extreme, cap_top, kth_largest, kth_largest_by, kth_smallest, leg_columns, Column, Sz,
+};
+use super::section::{convex_hull, coverage, mirror_completed, smooth_perimeter};
+use super::{
+    weight, BodyAxis, Landmark, Landmarks, MeasureError, MeasureParams, Measurement, SectionLoop,
+    Species, P3,
+};
+
+/// Ratio of length to width below which the upper body is not elongated.
+const MIN_ELONGATION: f64 = 1.2;
+
+/// Points a section needs to be measured.
+const MIN_SECTION_POINTS: usize = 8;
+
+/// Depth of the cap of points an extreme is fitted to, fraction of the animal's height.
+const CAP: f64 = 0.05;
+
+/// Half length along the axis of the patch a top is fitted in, leg bases.
+const PATCH: f64 = 0.1;
+
+/// A gap along the axis this long (leg bases) ends the trunk's outline in a band.
+const GAP: f64 = 0.06;
+
+/// Depth of the cap of an outline's extreme, leg bases.
+const OUTLINE_CAP: f64 = 0.05;
+
+/// The two lateral extremes `(t_min, t_max)` of a section, each a parabola fitted to the
+/// side's cap of points.
+fn side_extremes(section: &[[f64; 2]], cap: f64) -> Option<(f64, f64)> {
+    let right: Vec<[f64; 2]> = section.iter().map(|p| [p[1], p[0]]).collect();
+    let left: Vec<[f64; 2]> = section.iter().map(|p| [p[1], -p[0]]).collect();
+    let (hi, _) = cap_extreme(&right, cap)?;
+    let (lo, _) = cap_extreme(&left, cap)?;
+    Some((-lo[1], hi[1]))
+}
+
+/// The body frame: ground point `centre`, unit `forward` (towards the head) and `left`.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    centre: [f64; 2],
+    forward: [f64; 2],
+    left: [f64; 2],
+}
+
+impl Frame {
+    fn to_body(&self, p: &P3) -> Sz {
+        let (dx, dy) = (p[0] - self.centre[0], p[1] - self.centre[1]);
+        [
+            dx * self.forward[0] + dy * self.forward[1],
+            dx * self.left[0] + dy * self.left[1],
+            p[2],
+        ]
+    }
+
+    fn to_ground(&self, b: &Sz) -> P3 {
+        [
+            self.centre[0] + b[0] * self.forward[0] + b[1] * self.left[0],
+            self.centre[1] + b[0] * self.forward[1] + b[1] * self.left[1],
+            b[2],
+        ]
+    }
+}
+
+/// What the head-end decision saw.
+struct HeadEnd {
+    /// +1: the head is towards +s of the principal frame; -1: towards -s.
+    sign: f64,
+    support: f64,
+}
+
+/// Decides the head end from the overhang beyond each leg column and the width of each
+/// end (see the module docs).
+fn head_end(body: &[Sz], lo: &Column, hi: &Column, height: f64) -> HeadEnd {
+    let above_legs = |p: &&Sz| p[2] > super::profile::LEG_BAND[1] * height;
+    let s_max = kth_largest(body.iter().filter(above_legs).map(|p| p[0]), 2);
+    let s_min = kth_smallest(body.iter().filter(above_legs).map(|p| p[0]), 2);
+    let over_hi = (s_max - hi.s_max).max(0.0);
+    let over_lo = (lo.s_min - s_min).max(0.0);
+    // Width (t extent) of the outer 60 % of each overhang.
+    let width = |from: f64, to: f64| -> f64 {
+        let (a, b) = (from.min(to), from.max(to));
+        let t = || {
+            body.iter()
+                .filter(above_legs)
+                .filter(move |p| p[0] >= a && p[0] <= b)
+                .map(|p| p[1])
+        };
+        let w = kth_largest(t(), 2) - kth_smallest(t(), 2);
+        if w.is_finite() {
+            w
+        } else {
+            0.0
+        }
+    };
+    let w_hi = width(hi.s_max + 0.4 * over_hi, s_max);
+    let w_lo = width(lo.s_min - 0.4 * over_lo, s_min);
+    let mut score = 0.0;
+    if over_hi + over_lo > 0.0 {
+        score += (over_hi - over_lo) / (over_hi + over_lo);
+    }
+    if w_hi + w_lo > 0.0 {
+        score += 0.5 * (w_lo - w_hi) / (w_hi + w_lo);
+    }
+    HeadEnd {
+        sign: if score >= 0.0 { 1.0 } else { -1.0 },
+        support: (score.abs() / 0.3).min(1.0),
+    }
+}
+
+fn landmark(frame: &Frame, b: Sz, support: f64) -> Landmark {
+    Landmark {
+        position: frame.to_ground(&b),
+        support: support.clamp(0.0, 1.0),
+    }
+}
+
+/// Support of an extremum read from `n` points: 1 from ten points on.
+fn support_of(n: usize) -> f64 {
+    (n as f64 / 10.0).min(1.0)
+}
 
 /// Measures the animal in `points` (see [`super::measure`]).
 pub fn measure_points(
     points: &[[f32; 3]],
-    _species: Species,
-    _params: &MeasureParams,
+    species: Species,
+    params: &MeasureParams,
 ) -> Result<Measurement, MeasureError> {
-    Err(MeasureError::NoTrunk(format!(
-        "measurer not built yet ({} points)",
-        points.len()
-    )))
+    // 1. Points.
+    let pts: Vec<P3> = points
+        .iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])
+        .filter(|p| p[2] >= params.min_height_m)
+        .collect();
+    if pts.len() < params.min_points {
+        return Err(MeasureError::TooFewPoints {
+            points: pts.len(),
+            needed: params.min_points,
+            min_height_m: params.min_height_m,
+        });
+    }
+    let height = kth_largest(pts.iter().map(|p| p[2]), 3);
+
+    // 2. Axis.
+    let upper: Vec<[f64; 2]> = pts
+        .iter()
+        .filter(|p| p[2] > 0.5 * height)
+        .map(|p| [p[0], p[1]])
+        .collect();
+    let Principal {
+        centre,
+        major,
+        minor,
+        ..
+    } = principal(&upper, MIN_ELONGATION)?;
+    let mut frame = Frame {
+        centre,
+        forward: major,
+        left: minor,
+    };
+    let mut body: Vec<Sz> = pts.iter().map(|p| frame.to_body(p)).collect();
+
+    // 3. Legs.
+    let columns = leg_columns(&body, height);
+    if columns.len() < 2 {
+        return Err(MeasureError::NoTrunk(format!(
+            "{} column(s) of points between {:.2} and {:.2} m where the legs should be; two (front and hind legs) are needed",
+            columns.len(),
+            super::profile::LEG_BAND[0] * height,
+            super::profile::LEG_BAND[1] * height
+        )));
+    }
+    let (mut lo, mut hi) = if columns[0].centre() < columns[1].centre() {
+        (columns[0], columns[1])
+    } else {
+        (columns[1], columns[0])
+    };
+
+    // 4. Head end.
+    let head = head_end(&body, &lo, &hi, height);
+    if head.sign < 0.0 {
+        frame.forward = [-frame.forward[0], -frame.forward[1]];
+        frame.left = [-frame.left[0], -frame.left[1]];
+        for b in &mut body {
+            b[0] = -b[0];
+            b[1] = -b[1];
+        }
+        let flip = |c: Column| Column {
+            s_min: -c.s_max,
+            s_max: -c.s_min,
+            points: c.points,
+        };
+        (lo, hi) = (flip(hi), flip(lo));
+    }
+    let (front, hind) = (hi, lo);
+    let base = front.centre() - hind.centre();
+    if base < 0.2 * height {
+        return Err(MeasureError::NoTrunk(format!(
+            "the two leg columns are only {base:.3} m apart along the body for a {height:.2} m tall animal"
+        )));
+    }
+    let mut notes = Vec::new();
+    let mut confidence = 0.6 + 0.4 * head.support;
+    if head.support < 0.5 {
+        notes.push(format!(
+            "head end weakly supported ({:.2}): the two ends overhang their legs alike",
+            head.support
+        ));
+    }
+
+    // 5. Withers, hips, back: the raw top of each window locates it, a quadric fitted
+    // to the top cap about it gives the height.
+    let cap = CAP * height;
+    let patch_half = PATCH * base;
+    let in_s = |a: f64, b: f64| move |p: &Sz| p[0] >= a && p[0] <= b;
+    let top = |a: f64, b: f64, local: bool| -> Option<(Sz, usize)> {
+        let raw = kth_largest_by(&body, in_s(a, b), |p| p[2], 2).map(|i| body[i])?;
+        let (a, b) = if local {
+            ((raw[0] - patch_half).max(a), (raw[0] + patch_half).min(b))
+        } else {
+            (a, b)
+        };
+        let patch: Vec<Sz> = body.iter().filter(|p| in_s(a, b)(p)).copied().collect();
+        cap_top(&patch, cap).or(Some((raw, 1)))
+    };
+    let ww = params.withers_window;
+    let hw = params.hip_window;
+    let withers = top(
+        front.centre() + ww[0] * base,
+        front.centre() + ww[1] * base,
+        true,
+    );
+    let hip = top(
+        hind.centre() + hw[0] * base,
+        hind.centre() + hw[1] * base,
+        true,
+    );
+    let back = match (&withers, &hip) {
+        (Some((w, _)), Some((h, _))) => {
+            let mid = 0.5 * (w[0] + h[0]);
+            let half = params.back_window * (w[0] - h[0]).abs();
+            top(mid - half, mid + half, false)
+        }
+        _ => None,
+    };
+    let height_of = |l: &Option<(Sz, usize)>| l.map_or(f64::NAN, |(b, _)| b[2]);
+    let withers_z = height_of(&withers);
+    let hip_z = height_of(&hip);
+    let back_z = height_of(&back);
+
+    // 6. Girth section.
+    let girth_s = front.s_min - params.girth_behind * front.width();
+    let half = (params.section_half * front.width()).max(0.5 * params.band_m);
+    let chest: Vec<[f64; 2]> = body
+        .iter()
+        .filter(|p| (p[0] - girth_s).abs() <= half && p[2] > super::profile::LEG_BAND[1] * height)
+        .map(|p| [p[1], p[2]])
+        .collect();
+    let mut girth = SectionLoop::default();
+    let (mut chest_floor_z, mut chest_width, mut heart_girth) = (f64::NAN, f64::NAN, f64::NAN);
+    let mut chest_floor = None;
+    let loop_at = |s: f64, hull: &[[f64; 2]]| -> Vec<P3> {
+        hull.iter()
+            .map(|q| frame.to_ground(&[s, q[0], q[1]]))
+            .collect()
+    };
+    if chest.len() >= MIN_SECTION_POINTS {
+        let flipped: Vec<[f64; 2]> = chest.iter().map(|p| [p[0], -p[1]]).collect();
+        if let Some(([t, z], _)) = cap_extreme(&flipped, cap) {
+            chest_floor_z = -z;
+            chest_floor = Some([girth_s, t, -z]);
+        }
+        let cover = coverage(&chest);
+        if cover >= params.both_sides_coverage {
+            if let Some((t_lo, t_hi)) = side_extremes(&chest, cap) {
+                chest_width = t_hi - t_lo;
+            }
+            if let Some((perimeter, hull)) = smooth_perimeter(&chest) {
+                heart_girth = perimeter;
+                girth.points = loop_at(girth_s, &hull);
+            }
+        } else {
+            notes.push(format!(
+                "girth section seen on one side only ({:.0}% of directions): chest width not observable",
+                cover * 100.0
+            ));
+            match mirror_completed(&chest) {
+                Some((done, _)) => {
+                    if let Some((perimeter, hull)) = smooth_perimeter(&done) {
+                        heart_girth = perimeter;
+                        girth.points = loop_at(girth_s, &hull);
+                        girth.mirrored = true;
+                        confidence *= 0.8;
+                        notes.push(
+                            "heart girth completed by left/right symmetry about the dorsal midline"
+                                .into(),
+                        );
+                    }
+                }
+                None => notes.push(
+                    "heart girth not observable: the top of the back was not seen on both sides of the midline".into(),
+                ),
+            }
+        }
+    } else {
+        notes.push(format!(
+            "girth section has {} points (at least {MIN_SECTION_POINTS} needed)",
+            chest.len()
+        ));
+    }
+    let chest_depth = withers_z - chest_floor_z;
+
+    // 7. Rump section, above the underside of the trunk just ahead of the hind legs.
+    let mut rump = SectionLoop::default();
+    let mut rump_width = f64::NAN;
+    if let Some((h, _)) = hip {
+        let ahead = (
+            hind.s_max + 0.5 * hind.width(),
+            hind.s_max + 1.5 * hind.width(),
+        );
+        let underside = kth_smallest(
+            body.iter()
+                .filter(|p| p[0] >= ahead.0 && p[0] <= ahead.1)
+                .filter(|p| p[2] > super::profile::LEG_BAND[1] * height)
+                .map(|p| p[2]),
+            2,
+        );
+        let floor = if underside.is_finite() {
+            underside
+        } else {
+            0.5 * h[2]
+        };
+        let slab: Vec<[f64; 2]> = body
+            .iter()
+            .filter(|p| (p[0] - h[0]).abs() <= half && p[2] > floor)
+            .map(|p| [p[1], p[2]])
+            .collect();
+        if slab.len() >= MIN_SECTION_POINTS {
+            let cover = coverage(&slab);
+            if cover >= params.both_sides_coverage {
+                if let Some((t_lo, t_hi)) = side_extremes(&slab, cap) {
+                    rump_width = t_hi - t_lo;
+                }
+                rump.points = loop_at(h[0], &convex_hull(&slab).1);
+            } else {
+                notes.push(format!(
+                    "rump section seen on one side only ({:.0}% of directions): rump width not observable",
+                    cover * 100.0
+                ));
+            }
+        } else {
+            notes.push(format!(
+                "rump section has {} points (at least {MIN_SECTION_POINTS} needed)",
+                slab.len()
+            ));
+        }
+    }
+
+    // 8. Point of shoulder and pin bone, on the trunk's outline in horizontal bands.
+    let band = params.band_m;
+    let gap = GAP * base;
+    let outline_cap = OUTLINE_CAP * base;
+    // The trunk's points in the band at `z`, from the legs outwards until a gap (a head
+    // hanging in front of the chest is not trunk), as (t, distance outwards).
+    let outline = |z: f64, forward: bool| -> Option<(f64, f64, usize)> {
+        let sign = if forward { 1.0 } else { -1.0 };
+        let start = if forward {
+            front.centre()
+        } else {
+            -hind.centre()
+        };
+        let mut run: Vec<[f64; 2]> = body
+            .iter()
+            .filter(|p| (p[2] - z).abs() <= band && sign * p[0] >= start)
+            .map(|p| [p[1], sign * p[0]])
+            .collect();
+        run.sort_by(|a, b| a[1].total_cmp(&b[1]));
+        let first = run.first()?[1];
+        if first - start > gap {
+            return None;
+        }
+        let end = run
+            .windows(2)
+            .position(|w| w[1][1] - w[0][1] > gap)
+            .map_or(run.len(), |i| i + 1);
+        run.truncate(end);
+        let ([t, v], n) = cap_extreme(&run, outline_cap).or_else(|| run.last().map(|p| (*p, 1)))?;
+        Some((t, sign * v, n))
+    };
+    let mut shoulder = None;
+    if withers_z.is_finite() && chest_depth.is_finite() {
+        let z_sh = withers_z - params.shoulder_drop * chest_depth;
+        // The front outline from low on the chest upwards, until the neck.
+        let z_start = chest_floor_z + 0.1 * chest_depth;
+        let mut best: Option<(f64, f64, f64, usize)> = None; // (s, t, z, n)
+        let mut prev: Option<f64> = None;
+        let mut at_shoulder = None;
+        let mut z = z_start;
+        while z <= z_sh + band {
+            if let Some((t, s, n)) = outline(z, true) {
+                if prev.is_some_and(|p| s - p > 0.1 * base) {
+                    break; // the neck
+                }
+                prev = Some(s);
+                if best.is_none_or(|(bs, ..)| s > bs) {
+                    best = Some((s, t, z, n));
+                }
+                if (z - z_sh).abs() <= 0.5 * band {
+                    at_shoulder = Some((s, t, z, n));
+                }
+            }
+            z += band;
+        }
+        if at_shoulder.is_none() {
+            at_shoulder = outline(z_sh, true)
+                .filter(|(_, s, _)| prev.is_none_or(|p| s - p <= 0.1 * base))
+                .map(|(t, s, n)| (s, t, z_sh, n));
+        }
+        if let Some((s, t, z, n)) = at_shoulder.or(best) {
+            if at_shoulder.is_none() {
+                notes.push(format!(
+                    "point of shoulder height {z_sh:.3} m is covered by the neck: the most forward chest point below it is used"
+                ));
+                confidence *= 0.85;
+            }
+            shoulder = Some(([s, t, z], n));
+        }
+    }
+    let mut pin = None;
+    if hip_z.is_finite() && chest_depth.is_finite() {
+        let z_pin = hip_z - params.pin_drop * chest_depth;
+        if let Some((t, s, n)) = outline(z_pin, false) {
+            pin = Some(([s, t, z_pin], n));
+        }
+    }
+    let body_length = match (&shoulder, &pin) {
+        (Some((a, _)), Some((b, _))) => ((a[0] - b[0]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
+        _ => f64::NAN,
+    };
+
+    // Confidence and the output.
+    let dims = [
+        ("withers_height", withers_z),
+        ("hip_height", hip_z),
+        ("back_height", back_z),
+        ("chest_depth", chest_depth),
+        ("chest_width", chest_width),
+        ("rump_width", rump_width),
+        ("body_length", body_length),
+        ("heart_girth", heart_girth),
+    ];
+    for (name, v) in dims {
+        if !v.is_finite() {
+            confidence *= 0.85;
+            if !notes.iter().any(|n| n.contains(name)) {
+                notes.push(format!("{name} not measured"));
+            }
+        }
+    }
+    let supports = [
+        withers.map(|(_, n)| support_of(n)),
+        hip.map(|(_, n)| support_of(n)),
+        shoulder.map(|(_, n)| support_of(n)),
+        pin.map(|(_, n)| support_of(n)),
+    ];
+    for s in supports.iter().flatten() {
+        confidence *= 0.8 + 0.2 * s;
+    }
+    let at = |l: Option<(Sz, usize)>| l.map(|(b, n)| landmark(&frame, b, support_of(n)));
+    let landmarks = Landmarks {
+        withers: at(withers),
+        hip: at(hip),
+        back: at(back),
+        shoulder_point: at(shoulder),
+        pin_bone: at(pin),
+        chest_floor: chest_floor.map(|b| landmark(&frame, b, support_of(chest.len()))),
+    };
+    let estimated_weight_kg =
+        weight::estimate_kg(species, heart_girth, body_length, &params.weight);
+    Ok(Measurement {
+        species,
+        withers_height_m: withers_z,
+        hip_height_m: hip_z,
+        back_height_m: back_z,
+        chest_depth_m: chest_depth,
+        chest_width_m: chest_width,
+        rump_width_m: rump_width,
+        body_length_m: body_length,
+        heart_girth_m: heart_girth,
+        estimated_weight_kg,
+        confidence: confidence.clamp(0.0, 1.0) as f32,
+        num_points: pts.len().min(u32::MAX as usize) as u32,
+        axis: BodyAxis {
+            origin: frame.centre,
+            forward: frame.forward,
+            head_support: head.support,
+        },
+        landmarks,
+        girth,
+        rump,
+        notes,
+    })
 }

@@ -63,44 +63,59 @@ pub enum MeasureError {
     NoTrunk(String),
 }
 
-/// Everything the measurer needs to know. Lengths are fractions of the trunk length
-/// (so the same parameters serve a lamb and a bull) unless named `_m`.
+/// Everything the measurer needs to know. Windows along the body are fractions of the
+/// **leg base** (the distance between the front and the hind leg columns along the
+/// axis), so the same parameters serve a lamb and a bull; lengths named `_m` are metres.
 ///
 /// | field | default | meaning |
 /// |---|---|---|
-/// | `slice_m` | 0.01 | thickness of the slices along the body axis |
 /// | `min_height_m` | 0.03 | points below this are ground residue, not animal |
 /// | `min_points` | 200 | fewer points: no measurement |
-/// | `height_quantile` | 0.9 | a slice's top is this quantile of its highest points (noise) |
-/// | `withers_window` | 0.18 | withers search window behind the trunk front, fraction of the trunk length |
-/// | `hip_window` | 0.22 | hip search window ahead of the trunk rear, fraction |
-/// | `girth_offset` | 0.02 | girth section this far behind the front legs' rear edge, fraction |
-/// | `section_half_m` | 0.02 | half thickness of a section slab |
-/// | `weight_cattle` | Schaeffer | see [`weight`] |
+/// | `band_m` | 0.015 | half height of the horizontal bands the front and rear outlines are read in |
+/// | `withers_window` | [-0.35, 0.12] | withers search, relative to the front legs' centre, leg bases |
+/// | `hip_window` | [-0.15, 0.30] | hip search, relative to the hind legs' centre, leg bases |
+/// | `back_window` | 0.1 | half width of the back search about the withers-hip midpoint, fraction of their distance |
+/// | `girth_behind` | 0.5 | girth section this many front-leg thicknesses behind the front legs' rear edge |
+/// | `section_half` | 0.3 | half thickness of a section slab, front-leg thicknesses |
+/// | `shoulder_drop` | 0.5 | point of shoulder this fraction of the chest depth below the withers |
+/// | `pin_drop` | 0.3 | pin bone this fraction of the chest depth below the hips |
+/// | `both_sides_coverage` | 0.8 | a section seen on both sides covers at least this fraction of directions |
+/// | `weight` | Schaeffer; Canul-Solis | see [`weight`] |
+///
+/// `shoulder_drop` and `pin_drop` are body proportions: the point of shoulder sits about
+/// half-way down the chest, the pin bones a little below the hips. They locate the two
+/// landmarks' heights; the landmarks themselves are read from the outline at those
+/// heights.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeasureParams {
-    pub slice_m: f64,
     pub min_height_m: f64,
     pub min_points: usize,
-    pub height_quantile: f64,
-    pub withers_window: f64,
-    pub hip_window: f64,
-    pub girth_offset: f64,
-    pub section_half_m: f64,
+    pub band_m: f64,
+    pub withers_window: [f64; 2],
+    pub hip_window: [f64; 2],
+    pub back_window: f64,
+    pub girth_behind: f64,
+    pub section_half: f64,
+    pub shoulder_drop: f64,
+    pub pin_drop: f64,
+    pub both_sides_coverage: f64,
     pub weight: weight::WeightParams,
 }
 
 impl Default for MeasureParams {
     fn default() -> Self {
         MeasureParams {
-            slice_m: 0.01,
             min_height_m: 0.03,
             min_points: 200,
-            height_quantile: 0.9,
-            withers_window: 0.18,
-            hip_window: 0.22,
-            girth_offset: 0.02,
-            section_half_m: 0.02,
+            band_m: 0.015,
+            withers_window: [-0.35, 0.12],
+            hip_window: [-0.15, 0.30],
+            back_window: 0.1,
+            girth_behind: 0.5,
+            section_half: 0.3,
+            shoulder_drop: 0.5,
+            pin_drop: 0.3,
+            both_sides_coverage: 0.8,
             weight: weight::WeightParams::default(),
         }
     }
@@ -115,22 +130,25 @@ fn invalid(name: &str, rule: &str, got: impl ToString) -> ParamError {
 }
 
 impl MeasureParams {
-    /// Reads the `measure.*` parameters (see [`param_specs`]), checking each.
+    /// Reads the `measure.*` and `weight.*` parameters (see [`param_specs`]), checking
+    /// each.
     pub fn from_params(p: &Params) -> Result<MeasureParams, ParamError> {
-        let positive = |name: &str| -> Result<f64, ParamError> {
+        let ranged = |name: &str, lo: f64, hi: f64| -> Result<f64, ParamError> {
             let v = p.f64(name)?;
-            if v.is_finite() && v > 0.0 {
+            if v.is_finite() && v > lo && v < hi {
                 Ok(v)
             } else {
-                Err(invalid(name, "must be > 0", v))
+                Err(invalid(name, &format!("must be in ({lo}, {hi})"), v))
             }
         };
-        let fraction = |name: &str| -> Result<f64, ParamError> {
-            let v = p.f64(name)?;
-            if v.is_finite() && v > 0.0 && v < 1.0 {
-                Ok(v)
-            } else {
-                Err(invalid(name, "must be in (0, 1)", v))
+        let window = |name: &str| -> Result<[f64; 2], ParamError> {
+            match p.f64s(name)? {
+                [a, b] if a.is_finite() && b.is_finite() && a < b => Ok([*a, *b]),
+                other => Err(invalid(
+                    name,
+                    "must be [from, to] with from < to (leg bases)",
+                    format!("{other:?}"),
+                )),
             }
         };
         let min_points = p.i64("measure.min_points")?;
@@ -146,64 +164,42 @@ impl MeasureParams {
             ));
         }
         Ok(MeasureParams {
-            slice_m: positive("measure.slice_m")?,
             min_height_m,
             min_points: min_points as usize,
-            height_quantile: fraction("measure.height_quantile")?,
-            withers_window: fraction("measure.withers_window")?,
-            hip_window: fraction("measure.hip_window")?,
-            girth_offset: fraction("measure.girth_offset")?,
-            section_half_m: positive("measure.section_half_m")?,
+            band_m: ranged("measure.band_m", 0.0, 1.0)?,
+            withers_window: window("measure.withers_window")?,
+            hip_window: window("measure.hip_window")?,
+            back_window: ranged("measure.back_window", 0.0, 0.5)?,
+            girth_behind: ranged("measure.girth_behind", 0.0, 5.0)?,
+            section_half: ranged("measure.section_half", 0.0, 5.0)?,
+            shoulder_drop: ranged("measure.shoulder_drop", 0.0, 1.0)?,
+            pin_drop: ranged("measure.pin_drop", 0.0, 1.0)?,
+            both_sides_coverage: ranged("measure.both_sides_coverage", 0.0, 1.0)?,
             weight: weight::WeightParams::from_params(p)?,
         })
     }
 }
 
-/// The `measure.*` parameter declarations, defaults from [`MeasureParams::default`].
+/// The `measure.*` and `weight.*` parameter declarations, defaults from
+/// [`MeasureParams::default`].
 pub fn param_specs() -> Vec<ParamSpec> {
     let d = MeasureParams::default();
     let dbl = |name: &str, v: f64, doc: &str| ParamSpec::new(name, ParamValue::Double(v), doc);
+    let win = |name: &str, v: [f64; 2], doc: &str| {
+        ParamSpec::new(name, ParamValue::DoubleArray(v.to_vec()), doc)
+    };
     let mut specs = vec![
-        dbl(
-            "measure.slice_m",
-            d.slice_m,
-            "thickness of the slices along the body axis, m (> 0)",
-        ),
-        dbl(
-            "measure.min_height_m",
-            d.min_height_m,
-            "points lower than this above the ground are ground residue, m (>= 0)",
-        ),
-        ParamSpec::new(
-            "measure.min_points",
-            ParamValue::Integer(d.min_points as i64),
-            "fewer animal points than this: no measurement (>= 10)",
-        ),
-        dbl(
-            "measure.height_quantile",
-            d.height_quantile,
-            "a slice's top is this quantile of its highest points, against range noise, in (0, 1)",
-        ),
-        dbl(
-            "measure.withers_window",
-            d.withers_window,
-            "withers search window behind the trunk's front, fraction of the trunk length, in (0, 1)",
-        ),
-        dbl(
-            "measure.hip_window",
-            d.hip_window,
-            "hip search window ahead of the trunk's rear, fraction of the trunk length, in (0, 1)",
-        ),
-        dbl(
-            "measure.girth_offset",
-            d.girth_offset,
-            "the girth section lies this far behind the front legs, fraction of the trunk length, in (0, 1)",
-        ),
-        dbl(
-            "measure.section_half_m",
-            d.section_half_m,
-            "half thickness of the slab of points a section is taken from, m (> 0)",
-        ),
+        dbl("measure.min_height_m", d.min_height_m, "points lower than this above the ground are ground residue, m (>= 0)"),
+        ParamSpec::new("measure.min_points", ParamValue::Integer(d.min_points as i64), "fewer animal points than this: no measurement (>= 10)"),
+        dbl("measure.band_m", d.band_m, "half height of the bands the front and rear outlines are read in, m, in (0, 1)"),
+        win("measure.withers_window", d.withers_window, "withers search [from, to] about the front legs, leg bases (front-hind leg distance)"),
+        win("measure.hip_window", d.hip_window, "hip search [from, to] about the hind legs, leg bases"),
+        dbl("measure.back_window", d.back_window, "half width of the back search about the withers-hip midpoint, fraction of their distance, in (0, 0.5)"),
+        dbl("measure.girth_behind", d.girth_behind, "girth section this many front-leg thicknesses behind the legs' rear edge, in (0, 5)"),
+        dbl("measure.section_half", d.section_half, "half thickness of a section slab, front-leg thicknesses, in (0, 5)"),
+        dbl("measure.shoulder_drop", d.shoulder_drop, "point of shoulder this fraction of the chest depth below the withers, in (0, 1)"),
+        dbl("measure.pin_drop", d.pin_drop, "pin bone this fraction of the chest depth below the hips, in (0, 1)"),
+        dbl("measure.both_sides_coverage", d.both_sides_coverage, "a section covering at least this fraction of directions was seen on both sides, in (0, 1)"),
     ];
     specs.extend(weight::param_specs());
     specs

@@ -1,1 +1,338 @@
-//! (being written)
+//! The animal in its body frame, and the profiles landmarks are read from.
+//!
+//! Body frame: `s` along the body axis (positive towards the head once the head end is
+//! known), `t` across it (left positive), `z` up from the ground. Profiles are read over
+//! windows of `s` or bands of `z`, by robust extremes: the `k`-th highest (or lowest)
+//! value rather than the extreme itself, so a single stray point (a flying pixel left by
+//! the filter) does not set a landmark.
+//!
+//! **Leg columns.** Below the belly the legs are the only part of the animal, and seen
+//! along the body axis they form separate runs of points. The points in the band
+//! [`LEG_BAND`] of the animal's height are binned along `s` ([`LEG_BIN_M`] bins), runs of
+//! occupied bins closer than [`LEG_GAP_M`] are merged, and the two runs with the most
+//! points are the front and hind pairs of legs (each run holds a left and a right leg,
+//! seen one behind the other).
+
+/// Heights (fractions of the animal's height) whose points find the leg columns.
+pub const LEG_BAND: [f64; 2] = [0.08, 0.3];
+
+/// Bin width along the axis for the leg columns, metres.
+pub const LEG_BIN_M: f64 = 0.01;
+
+/// Runs of leg points closer than this along the axis are one column, metres.
+pub const LEG_GAP_M: f64 = 0.04;
+
+/// A point in the body frame: `[s, t, z]`, metres.
+pub type Sz = [f64; 3];
+
+/// The `k`-th largest (`k` = 1: the maximum) of `values`, or NaN when there are none; with
+/// fewer than `k` values, the smallest.
+pub fn kth_largest(values: impl Iterator<Item = f64>, k: usize) -> f64 {
+    let mut v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| b.total_cmp(a));
+    v[(k.max(1) - 1).min(v.len() - 1)]
+}
+
+/// The `k`-th smallest of `values` (see [`kth_largest`]).
+pub fn kth_smallest(values: impl Iterator<Item = f64>, k: usize) -> f64 {
+    -kth_largest(values.map(|x| -x), k)
+}
+
+/// The index of the point with the `k`-th largest `key` among those `keep` accepts.
+pub fn kth_largest_by(
+    points: &[Sz],
+    keep: impl Fn(&Sz) -> bool,
+    key: impl Fn(&Sz) -> f64,
+    k: usize,
+) -> Option<usize> {
+    let mut idx: Vec<usize> = (0..points.len()).filter(|&i| keep(&points[i])).collect();
+    if idx.is_empty() {
+        return None;
+    }
+    idx.sort_by(|&a, &b| key(&points[b]).total_cmp(&key(&points[a])));
+    Some(idx[(k.max(1) - 1).min(idx.len() - 1)])
+}
+
+/// One run of leg points along the body axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Column {
+    /// Extent along `s` (2nd to 98th percentile of its points), metres.
+    pub s_min: f64,
+    pub s_max: f64,
+    /// Points in the run.
+    pub points: usize,
+}
+
+impl Column {
+    pub fn centre(&self) -> f64 {
+        0.5 * (self.s_min + self.s_max)
+    }
+
+    pub fn width(&self) -> f64 {
+        self.s_max - self.s_min
+    }
+}
+
+/// The runs of points in the leg band, most points first (see the module docs).
+pub fn leg_columns(points: &[Sz], height_m: f64) -> Vec<Column> {
+    let (lo, hi) = (LEG_BAND[0] * height_m, LEG_BAND[1] * height_m);
+    let mut s: Vec<f64> = points
+        .iter()
+        .filter(|p| p[2] >= lo && p[2] <= hi)
+        .map(|p| p[0])
+        .collect();
+    if s.is_empty() {
+        return Vec::new();
+    }
+    s.sort_by(f64::total_cmp);
+    let mut runs: Vec<Vec<f64>> = Vec::new();
+    for &v in &s {
+        match runs.last_mut() {
+            Some(run) if v - run[run.len() - 1] < LEG_GAP_M.max(LEG_BIN_M) => run.push(v),
+            _ => runs.push(vec![v]),
+        }
+    }
+    let mut columns: Vec<Column> = runs
+        .into_iter()
+        .map(|run| {
+            let n = run.len();
+            let at = |q: f64| run[((n - 1) as f64 * q).round() as usize];
+            Column {
+                s_min: at(0.02),
+                s_max: at(0.98),
+                points: n,
+            }
+        })
+        .collect();
+    columns.sort_by(|a, b| b.points.cmp(&a.points));
+    columns
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn robust_extremes() {
+        let v = [1.0, 5.0, 3.0, f64::NAN, 4.0];
+        assert_eq!(kth_largest(v.iter().copied(), 1), 5.0);
+        assert_eq!(kth_largest(v.iter().copied(), 2), 4.0);
+        assert_eq!(kth_largest(v.iter().copied(), 9), 1.0);
+        assert_eq!(kth_smallest(v.iter().copied(), 2), 3.0);
+        assert!(kth_largest(std::iter::empty(), 1).is_nan());
+    }
+
+    #[test]
+    fn two_leg_pairs_make_two_columns() {
+        let mut pts = Vec::new();
+        for (s0, n) in [(0.5, 300), (-0.6, 250), (1.3, 40)] {
+            for i in 0..n {
+                let z = 0.05 + 0.3 * (i as f64 / n as f64);
+                let s = s0 + 0.1 * ((i * 7) % 10) as f64 / 10.0;
+                pts.push([s, 0.0, z]);
+            }
+        }
+        let cols = leg_columns(&pts, 1.4);
+        assert!(cols.len() >= 2);
+        assert!((cols[0].centre() - 0.545).abs() < 0.02, "{:?}", cols[0]);
+        assert!((cols[1].centre() + 0.555).abs() < 0.02, "{:?}", cols[1]);
+        assert!((cols[0].width() - 0.09).abs() < 0.02);
+    }
+}
+
+/// Least squares with `basis(p)` rows, trimmed: after a first fit, points whose residual
+/// exceeds 2.5 robust standard deviations (1.4826 MAD) are dropped and the fit repeated.
+/// `None` when fewer points than unknowns remain or the system is singular.
+fn trimmed_fit<const N: usize>(
+    rows: &[([f64; N], f64)],
+) -> Option<(nalgebra::SVector<f64, N>, Vec<bool>)> {
+    use nalgebra::{SMatrix, SVector};
+    let solve = |keep: &[bool]| -> Option<SVector<f64, N>> {
+        let mut a = SMatrix::<f64, N, N>::zeros();
+        let mut b = SVector::<f64, N>::zeros();
+        let mut n = 0;
+        for ((x, y), k) in rows.iter().zip(keep) {
+            if *k {
+                let x = SVector::<f64, N>::from(*x);
+                a += x * x.transpose();
+                b += x * *y;
+                n += 1;
+            }
+        }
+        if n < N + 1 {
+            return None;
+        }
+        a.cholesky().map(|c| c.solve(&b))
+    };
+    let mut keep = vec![true; rows.len()];
+    let mut coef = solve(&keep)?;
+    for _ in 0..2 {
+        let res: Vec<f64> = rows
+            .iter()
+            .map(|(x, y)| (y - SVector::<f64, N>::from(*x).dot(&coef)).abs())
+            .collect();
+        let mut sorted = res.clone();
+        sorted.sort_by(f64::total_cmp);
+        let mad = sorted[sorted.len() / 2];
+        let limit = 2.5 * 1.4826 * mad.max(1e-4);
+        keep = res.iter().map(|r| *r <= limit).collect();
+        coef = solve(&keep)?;
+    }
+    Some((coef, keep))
+}
+
+/// The extreme (maximum) of a smooth outline `v(u)` sampled by noisy points: a
+/// parabola `v = a + b u + c u^2` fitted (trimmed least squares) to the points within
+/// `cap` of the highest `v`, and its vertex when it is a maximum inside the points'
+/// `u` range; otherwise the highest fitted value at a point. Returns `(u, v)` and the
+/// number of points fitted; `None` with fewer than five points in the cap.
+///
+/// Noise moves single points past the outline; the fit averages it out, where the
+/// highest point alone would sit about two noise deviations beyond the surface.
+pub fn cap_extreme(points: &[[f64; 2]], cap: f64) -> Option<([f64; 2], usize)> {
+    let top = kth_largest(points.iter().map(|p| p[1]), 2);
+    let cap_pts: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|p| p[1] >= top - cap)
+        .collect();
+    if cap_pts.len() < 5 {
+        return None;
+    }
+    let u0 = cap_pts.iter().map(|p| p[0]).sum::<f64>() / cap_pts.len() as f64;
+    let rows: Vec<([f64; 3], f64)> = cap_pts
+        .iter()
+        .map(|p| {
+            let u = p[0] - u0;
+            ([1.0, u, u * u], p[1])
+        })
+        .collect();
+    let (c, keep) = trimmed_fit::<3>(&rows)?;
+    let used = keep.iter().filter(|k| **k).count();
+    let (lo, hi) = cap_pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[0] - u0), b.max(p[0] - u0))
+        });
+    let f = |u: f64| c[0] + c[1] * u + c[2] * u * u;
+    if c[2] < 0.0 {
+        let u = -c[1] / (2.0 * c[2]);
+        if u >= lo && u <= hi {
+            return Some(([u + u0, f(u)], used));
+        }
+    }
+    let u = if f(lo) > f(hi) { lo } else { hi };
+    Some(([u + u0, f(u)], used))
+}
+
+/// The highest point of a smooth top surface `z(s, t)` sampled by noisy points: a
+/// quadric fitted (trimmed least squares) to the points within `cap` of the highest, its
+/// maximum when it is concave with the maximum inside the points' extent, otherwise the
+/// highest fitted value at a point. Returns `[s, t, z]` and the points fitted.
+pub fn cap_top(points: &[Sz], cap: f64) -> Option<(Sz, usize)> {
+    let top = kth_largest(points.iter().map(|p| p[2]), 2);
+    let cap_pts: Vec<Sz> = points
+        .iter()
+        .copied()
+        .filter(|p| p[2] >= top - cap)
+        .collect();
+    if cap_pts.len() < 8 {
+        return None;
+    }
+    let n = cap_pts.len() as f64;
+    let (s0, t0) = (
+        cap_pts.iter().map(|p| p[0]).sum::<f64>() / n,
+        cap_pts.iter().map(|p| p[1]).sum::<f64>() / n,
+    );
+    let rows: Vec<([f64; 6], f64)> = cap_pts
+        .iter()
+        .map(|p| {
+            let (s, t) = (p[0] - s0, p[1] - t0);
+            ([1.0, s, t, s * s, s * t, t * t], p[2])
+        })
+        .collect();
+    let (c, keep) = trimmed_fit::<6>(&rows)?;
+    let used = keep.iter().filter(|k| **k).count();
+    let f =
+        |s: f64, t: f64| c[0] + c[1] * s + c[2] * t + c[3] * s * s + c[4] * s * t + c[5] * t * t;
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in &cap_pts {
+        lo = [lo[0].min(p[0] - s0), lo[1].min(p[1] - t0)];
+        hi = [hi[0].max(p[0] - s0), hi[1].max(p[1] - t0)];
+    }
+    // Stationary point: [2c3 c4; c4 2c5] x = -[c1; c2].
+    let (a, b, d) = (2.0 * c[3], c[4], 2.0 * c[5]);
+    let det = a * d - b * b;
+    if a < 0.0 && det > 0.0 {
+        let s = (-c[1] * d + c[2] * b) / det;
+        let t = (-c[2] * a + c[1] * b) / det;
+        if s >= lo[0] && s <= hi[0] && t >= lo[1] && t <= hi[1] {
+            return Some(([s + s0, t + t0, f(s, t)], used));
+        }
+    }
+    let best = cap_pts
+        .iter()
+        .map(|p| [p[0], p[1], f(p[0] - s0, p[1] - t0)])
+        .max_by(|x, y| x[2].total_cmp(&y[2]))?;
+    Some((best, used))
+}
+
+#[cfg(test)]
+mod fit_tests {
+    use super::*;
+
+    /// A deterministic pseudo-random number in [-1, 1].
+    fn jitter(k: usize) -> f64 {
+        let x = (k as f64 * 12.9898).sin() * 43758.5453;
+        2.0 * (x - x.floor()) - 1.0
+    }
+
+    #[test]
+    fn the_top_of_a_noisy_sphere_cap() {
+        let (r, zc) = (0.3, 1.1);
+        let mut pts = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                let (s, t) = (i as f64 * 0.01 - 0.2, j as f64 * 0.01 - 0.2);
+                if s * s + t * t < r * r {
+                    let z = zc + (r * r - s * s - t * t).sqrt() + 0.006 * jitter(i * 40 + j);
+                    pts.push([s + 0.05, t, z]);
+                }
+            }
+        }
+        let raw = kth_largest(pts.iter().map(|p| p[2]), 2);
+        let (top, n) = cap_top(&pts, 0.05).expect("fits");
+        assert!(n > 100);
+        assert!((top[2] - 1.4).abs() < 0.002, "{top:?} (raw {raw})");
+        assert!(
+            (top[0] - 0.05).abs() < 0.02 && top[1].abs() < 0.02,
+            "{top:?}"
+        );
+        assert!(raw - 1.4 > 0.004);
+    }
+
+    #[test]
+    fn the_vertex_of_a_noisy_outline_and_a_ramp() {
+        let pts: Vec<[f64; 2]> = (0..200)
+            .map(|k| {
+                let u = k as f64 * 0.002 - 0.2;
+                [u, 1.0 - 2.0 * (u - 0.03).powi(2) + 0.004 * jitter(k)]
+            })
+            .collect();
+        let ([u, v], _) = cap_extreme(&pts, 0.05).expect("fits");
+        assert!(
+            (v - 1.0).abs() < 0.002 && (u - 0.03).abs() < 0.01,
+            "{u} {v}"
+        );
+        // A monotonic ramp: the highest fitted end.
+        let ramp: Vec<[f64; 2]> = (0..50)
+            .map(|k| [k as f64 * 0.01, k as f64 * 0.001])
+            .collect();
+        let ([u, v], _) = cap_extreme(&ramp, 0.02).expect("fits");
+        assert!((u - 0.49).abs() < 1e-6 && (v - 0.049).abs() < 1e-6);
+        assert!(cap_extreme(&ramp[..3], 0.1).is_none());
+    }
+}

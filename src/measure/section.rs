@@ -1,1 +1,284 @@
-//! (being written)
+//! Cross-sections of the trunk (girth, rump): the convex hull a tape follows, how much
+//! of the section was seen, and the completion of a section seen from one side by the
+//! body's left/right symmetry.
+//!
+//! A section is the set of points in a thin slab across the body axis, in the slab's
+//! 2-D coordinates `(t, z)`: `t` across the body (left positive), `z` up.
+//!
+//! **Coverage.** Around the centre of the section's bounding box, the directions of the
+//! points are binned into [`COVERAGE_BINS`] sectors; the coverage is the fraction of
+//! sectors holding a point. A section seen all round (a rig with cameras on both sides)
+//! covers nearly every sector; a section seen from one side about half.
+//!
+//! **Symmetry completion.** When one side is missing, the section is mirrored across the
+//! vertical line `t = t_mid` and the hull taken of both. `t_mid` is the `t` of the
+//! highest point of the section (the dorsal midline, the most reliable surface of the
+//! back), which is only right when the top of the back was seen: the completion is used
+//! only if the highest point has seen points on both of its sides within the section's
+//! top [`TOP_BAND`] (otherwise the girth is not observable and is NaN).
+
+/// Sectors of the coverage histogram.
+pub const COVERAGE_BINS: usize = 36;
+
+/// Fraction of the section's height, from its top, in which the dorsal midline must be
+/// bracketed by seen points for the symmetry completion.
+pub const TOP_BAND: f64 = 0.08;
+
+/// Perimeter and vertices (counter-clockwise) of the convex hull of 2-D points.
+pub fn convex_hull(points: &[[f64; 2]]) -> (f64, Vec<[f64; 2]>) {
+    let mut p: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|q| q[0].is_finite() && q[1].is_finite())
+        .collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return (0.0, p);
+    }
+    let cross = |o: &[f64; 2], a: &[f64; 2], b: &[f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(p.len() + 1);
+    for q in p.iter() {
+        while hull.len() >= 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(*q);
+    }
+    let lower = hull.len() + 1;
+    for q in p.iter().rev().skip(1) {
+        while hull.len() >= lower && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(*q);
+    }
+    hull.pop();
+    let n = hull.len();
+    let perimeter = (0..n)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % n]);
+            (a[0] - b[0]).hypot(a[1] - b[1])
+        })
+        .sum();
+    (perimeter, hull)
+}
+
+/// Fraction of [`COVERAGE_BINS`] direction sectors around the bounding-box centre that
+/// hold a point.
+pub fn coverage(points: &[[f64; 2]]) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let c = [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5];
+    let mut bins = [false; COVERAGE_BINS];
+    for p in points {
+        let a = (p[1] - c[1]).atan2(p[0] - c[0]);
+        let k = ((a + std::f64::consts::PI) / std::f64::consts::TAU * COVERAGE_BINS as f64).floor()
+            as usize;
+        bins[k.min(COVERAGE_BINS - 1)] = true;
+    }
+    bins.iter().filter(|b| **b).count() as f64 / COVERAGE_BINS as f64
+}
+
+/// The section mirrored across the vertical line through its highest point, when the
+/// top is bracketed by seen points (see the module docs); `None` otherwise. Returns the
+/// completed points and the mirror line's `t`.
+pub fn mirror_completed(points: &[[f64; 2]]) -> Option<(Vec<[f64; 2]>, f64)> {
+    let top = points
+        .iter()
+        .copied()
+        .max_by(|a, b| a[1].total_cmp(&b[1]))?;
+    let bottom = points.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let band = TOP_BAND * (top[1] - bottom);
+    let width = {
+        let lo = points.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+        let hi = points
+            .iter()
+            .map(|p| p[0])
+            .fold(f64::NEG_INFINITY, f64::max);
+        hi - lo
+    };
+    let near_top: Vec<&[f64; 2]> = points.iter().filter(|p| p[1] >= top[1] - band).collect();
+    let reach = 0.05 * width;
+    let left = near_top.iter().any(|p| p[0] < top[0] - reach);
+    let right = near_top.iter().any(|p| p[0] > top[0] + reach);
+    if !(left && right) {
+        return None;
+    }
+    let t_mid = top[0];
+    let mut out = points.to_vec();
+    out.extend(points.iter().map(|p| [2.0 * t_mid - p[0], p[1]]));
+    Some((out, t_mid))
+}
+
+/// Harmonics of the radial fit of [`smooth_perimeter`].
+pub const HARMONICS: usize = 6;
+
+/// The perimeter of a section sampled by noisy points, as a tape lies around it: the
+/// radius about the bounding-box centre is fitted as a Fourier series of
+/// [`HARMONICS`] harmonics in the angle (trimmed least squares, lightly damped), the
+/// fitted curve sampled at 720 angles, and the convex hull of the samples measured.
+/// Returns the perimeter and the hull (counter-clockwise); `None` when the fit fails.
+///
+/// The hull of the raw points would lie about two noise deviations outside the surface
+/// all round; the fit averages the noise out and bridges short unseen arcs (the
+/// underside between two side cameras) smoothly.
+pub fn smooth_perimeter(points: &[[f64; 2]]) -> Option<(f64, Vec<[f64; 2]>)> {
+    use nalgebra::{DMatrix, DVector};
+    if points.len() < 2 * HARMONICS + 4 {
+        return None;
+    }
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let c = [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5];
+    let m = 2 * HARMONICS + 1;
+    let basis = |a: f64| -> Vec<f64> {
+        let mut row = Vec::with_capacity(m);
+        row.push(1.0);
+        for k in 1..=HARMONICS {
+            let (s, co) = (k as f64 * a).sin_cos();
+            row.push(co);
+            row.push(s);
+        }
+        row
+    };
+    let polar: Vec<(f64, f64)> = points
+        .iter()
+        .map(|p| {
+            let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+            (dy.atan2(dx), dx.hypot(dy))
+        })
+        .collect();
+    let scale = 0.5 * ((hi[0] - lo[0]) + (hi[1] - lo[1])) * 0.5;
+    let mut keep = vec![true; polar.len()];
+    let mut coef = DVector::<f64>::zeros(m);
+    for round in 0..3 {
+        let mut a = DMatrix::<f64>::zeros(m, m);
+        let mut b = DVector::<f64>::zeros(m);
+        let mut n = 0usize;
+        for ((ang, r), k) in polar.iter().zip(&keep) {
+            if *k {
+                let x = DVector::from_vec(basis(*ang));
+                a += &x * x.transpose();
+                b += &x * *r;
+                n += 1;
+            }
+        }
+        if n < m + 2 {
+            return None;
+        }
+        // Damping of the higher harmonics, relative to the data's weight.
+        for k in 1..m {
+            let order = k.div_ceil(2) as f64;
+            a[(k, k)] += 1e-4 * n as f64 * order * order;
+        }
+        coef = a.cholesky()?.solve(&b);
+        if round == 2 {
+            break;
+        }
+        let res: Vec<f64> = polar
+            .iter()
+            .map(|(ang, r)| (r - DVector::from_vec(basis(*ang)).dot(&coef)).abs())
+            .collect();
+        let mut sorted = res.clone();
+        sorted.sort_by(f64::total_cmp);
+        let limit = 2.5 * 1.4826 * sorted[sorted.len() / 2].max(1e-4 * scale.max(1e-3));
+        keep = res.iter().map(|r| *r <= limit).collect();
+    }
+    let samples: Vec<[f64; 2]> = (0..720)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / 720.0 - std::f64::consts::PI;
+            let r = DVector::from_vec(basis(a)).dot(&coef).max(0.0);
+            [c[0] + r * a.cos(), c[1] + r * a.sin()]
+        })
+        .collect();
+    let (perimeter, hull) = convex_hull(&samples);
+    Some((perimeter, hull))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ellipse(a: f64, b: f64, n: usize, from: f64, to: f64) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|k| {
+                let t = from + (to - from) * k as f64 / (n - 1) as f64;
+                [a * t.cos(), 1.0 + b * t.sin()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn hull_perimeter_of_a_circle_and_a_square() {
+        let c = ellipse(0.3, 0.3, 2000, 0.0, std::f64::consts::TAU);
+        let (p, hull) = convex_hull(&c);
+        assert!((p - std::f64::consts::TAU * 0.3).abs() < 1e-5, "{p}");
+        assert!(hull.len() > 1000);
+        let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5]];
+        assert!((convex_hull(&sq).0 - 4.0).abs() < 1e-12);
+        assert_eq!(convex_hull(&[[1.0, 1.0]]).0, 0.0);
+    }
+
+    #[test]
+    fn smooth_perimeter_of_a_noisy_ellipse_with_a_gap() {
+        use std::f64::consts::PI;
+        let (a, b) = (0.3, 0.4);
+        let want = crate::camera::truth::ellipse_perimeter(a, b);
+        // Seen all round but the bottom 30 degrees, with +-8 mm radial noise.
+        let pts: Vec<[f64; 2]> = (0..600)
+            .map(|k| {
+                let t = -PI / 2.0 + PI / 12.0 + (2.0 * PI - PI / 6.0) * k as f64 / 599.0;
+                let n = 0.008 * ((k as f64 * 7.31).sin());
+                [(a + n) * t.cos(), 1.0 + (b + n) * t.sin()]
+            })
+            .collect();
+        let raw = convex_hull(&pts).0;
+        let (got, _) = smooth_perimeter(&pts).expect("fits");
+        assert!(
+            (got - want).abs() / want < 0.004,
+            "{got} vs {want} (raw hull {raw})"
+        );
+        assert!((raw - want) / want > 0.01);
+        assert!(smooth_perimeter(&pts[..5]).is_none());
+    }
+
+    #[test]
+    fn coverage_of_full_and_half_sections() {
+        use std::f64::consts::PI;
+        let full = ellipse(0.3, 0.4, 500, 0.0, 2.0 * PI);
+        assert!(coverage(&full) > 0.97);
+        // The near side (t < 0) from above the top to below the bottom.
+        let half = ellipse(0.3, 0.4, 500, 0.45 * PI, 1.55 * PI);
+        let c = coverage(&half);
+        assert!(c > 0.4 && c < 0.75, "{c}");
+    }
+
+    #[test]
+    fn mirroring_a_half_section_restores_its_perimeter() {
+        use std::f64::consts::PI;
+        let (a, b) = (0.3, 0.4);
+        let half = ellipse(a, b, 4000, 0.4 * PI, 1.6 * PI);
+        let (done, t_mid) = mirror_completed(&half).expect("top bracketed");
+        assert!(t_mid.abs() < 1e-3);
+        let want = crate::camera::truth::ellipse_perimeter(a, b);
+        let got = convex_hull(&done).0;
+        assert!((got - want).abs() / want < 5e-4, "{got} vs {want}");
+        // Seen only below the top: no completion.
+        let low = ellipse(a, b, 400, 0.7 * PI, 1.6 * PI);
+        assert!(mirror_completed(&low).is_none());
+    }
+}
