@@ -146,6 +146,8 @@ pub struct Outcome {
     pub case: Case,
     pub truth: Truth,
     pub measured: Result<Measurement, String>,
+    /// The animal cloud that was measured (ground frame).
+    pub animal: Vec<[f32; 3]>,
     /// Time of the measurement step alone, milliseconds.
     pub measure_ms: f64,
 }
@@ -227,13 +229,6 @@ pub fn run(case: &Case, mode: Mode, params: &MeasureParams) -> Result<Outcome, S
             .map(|&i| input.points()[i])
             .collect(),
     };
-    if let Some(path) = std::env::var_os("ACCURACY_DUMP") {
-        let text: String = animal
-            .iter()
-            .map(|p| format!("{} {} {}\n", p[0], p[1], p[2]))
-            .collect();
-        std::fs::write(path, text).map_err(|e| e.to_string())?;
-    }
     let t0 = Instant::now();
     let measured = measure(&animal, case.species, params).map_err(|e| e.to_string());
     let measure_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -241,6 +236,7 @@ pub fn run(case: &Case, mode: Mode, params: &MeasureParams) -> Result<Outcome, S
         case: case.clone(),
         truth,
         measured,
+        animal,
         measure_ms,
     })
 }

@@ -14,7 +14,8 @@
 //!    chest width (lateral extent, when both sides were seen), heart girth (convex hull
 //!    perimeter; one side seen: completed by mirroring across the dorsal midline, see
 //!    [`super::section`]);
-//! 7. the rump section at the hips, above the trunk's underside ahead of the hind legs:
+//! 7. the rump section at the hips, above a third of the way up from the trunk's
+//!    underside ahead of the hind legs (the legs join below):
 //!    rump width (both sides seen);
 //! 8. the point of shoulder: the front outline at `shoulder_drop` of the chest depth
 //!    below the withers; where the neck covers that height (the outline jumps forward by
@@ -24,7 +25,8 @@
 
 use super::axis::{principal, Principal};
 use super::profile::{
-    cap_extreme, cap_top, kth_largest, kth_largest_by, kth_smallest, leg_columns, Column, Sz,
+    cap_extreme, cap_top, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
+    Column, Sz,
 };
 use super::section::{convex_hull, coverage, mirror_completed, smooth_perimeter};
 use super::{
@@ -44,6 +46,10 @@ const CAP: f64 = 0.05;
 /// Half length along the axis of the patch a top is fitted in, leg bases.
 const PATCH: f64 = 0.1;
 
+/// The rump section keeps the points this fraction of the way from the trunk's underside
+/// up to the hips, and above (the legs join below).
+const RUMP_CUT: f64 = 0.3;
+
 /// A gap along the axis this long (leg bases) ends the trunk's outline in a band.
 const GAP: f64 = 0.06;
 
@@ -51,13 +57,21 @@ const GAP: f64 = 0.06;
 const OUTLINE_CAP: f64 = 0.05;
 
 /// The two lateral extremes `(t_min, t_max)` of a section, each a parabola fitted to the
-/// side's cap of points.
+/// side's cap of points, `cap` deep. `None` unless both are true side walls: a concave
+/// fit whose vertex lies among the points (seen above and below it); the far edge of a
+/// section seen from one side is not.
 fn side_extremes(section: &[[f64; 2]], cap: f64) -> Option<(f64, f64)> {
     let right: Vec<[f64; 2]> = section.iter().map(|p| [p[1], p[0]]).collect();
     let left: Vec<[f64; 2]> = section.iter().map(|p| [p[1], -p[0]]).collect();
-    let (hi, _) = cap_extreme(&right, cap)?;
-    let (lo, _) = cap_extreme(&left, cap)?;
-    Some((-lo[1], hi[1]))
+    let (hi, _, hi_inside) = cap_vertex(&right, cap)?;
+    let (lo, _, lo_inside) = cap_vertex(&left, cap)?;
+    (hi_inside && lo_inside).then_some((-lo[1], hi[1]))
+}
+
+/// A tenth of a section's lateral half extent: the depth of its side caps.
+fn side_cap(section: &[[f64; 2]]) -> f64 {
+    let t = || section.iter().map(|p| p[0]);
+    0.1 * 0.5 * (kth_largest(t(), 2) - kth_smallest(t(), 2))
 }
 
 /// The body frame: ground point `centre`, unit `forward` (towards the head) and `left`.
@@ -285,6 +299,7 @@ pub fn measure_points(
     let mut girth = SectionLoop::default();
     let (mut chest_floor_z, mut chest_width, mut heart_girth) = (f64::NAN, f64::NAN, f64::NAN);
     let mut chest_floor = None;
+    let mut floor_seen = false;
     let loop_at = |s: f64, hull: &[[f64; 2]]| -> Vec<P3> {
         hull.iter()
             .map(|q| frame.to_ground(&[s, q[0], q[1]]))
@@ -292,25 +307,26 @@ pub fn measure_points(
     };
     if chest.len() >= MIN_SECTION_POINTS {
         let flipped: Vec<[f64; 2]> = chest.iter().map(|p| [p[0], -p[1]]).collect();
-        if let Some(([t, z], _)) = cap_extreme(&flipped, cap) {
+        if let Some(([t, z], _, inside)) = cap_vertex(&flipped, cap) {
             chest_floor_z = -z;
             chest_floor = Some([girth_s, t, -z]);
+            floor_seen = inside;
         }
         let cover = coverage(&chest);
-        if cover >= params.both_sides_coverage {
-            if let Some((t_lo, t_hi)) = side_extremes(&chest, cap) {
-                chest_width = t_hi - t_lo;
-            }
+        let sides = side_extremes(&chest, side_cap(&chest));
+        if let (Some((t_lo, t_hi)), true) = (sides, cover >= params.both_sides_coverage) {
+            chest_width = t_hi - t_lo;
             if let Some((perimeter, hull)) = smooth_perimeter(&chest) {
                 heart_girth = perimeter;
                 girth.points = loop_at(girth_s, &hull);
             }
         } else {
             notes.push(format!(
-                "girth section seen on one side only ({:.0}% of directions): chest width not observable",
-                cover * 100.0
+                "girth section not seen on both sides ({:.0}% of directions, side walls {}): chest width not observable",
+                cover * 100.0,
+                if sides.is_some() { "both" } else { "not both" }
             ));
-            match mirror_completed(&chest) {
+            match mirror_completed(&chest).filter(|_| floor_seen) {
                 Some((done, _)) => {
                     if let Some((perimeter, hull)) = smooth_perimeter(&done) {
                         heart_girth = perimeter;
@@ -324,7 +340,7 @@ pub fn measure_points(
                     }
                 }
                 None => notes.push(
-                    "heart girth not observable: the top of the back was not seen on both sides of the midline".into(),
+                    "heart girth not observable: the top of the back was not seen on both sides of the midline, or the chest floor was not seen".into(),
                 ),
             }
         }
@@ -334,7 +350,19 @@ pub fn measure_points(
             chest.len()
         ));
     }
+    // The depth places the point of shoulder and the pin bone even when the chest floor
+    // was only seen on one side; reported only when the floor was seen as a minimum.
     let chest_depth = withers_z - chest_floor_z;
+    let chest_depth_seen = if floor_seen {
+        chest_depth
+    } else {
+        if chest_depth.is_finite() {
+            notes.push(
+                "chest_depth not observable: the chest floor was not seen on both sides of its lowest point".into(),
+            );
+        }
+        f64::NAN
+    };
 
     // 7. Rump section, above the underside of the trunk just ahead of the hind legs.
     let mut rump = SectionLoop::default();
@@ -351,8 +379,10 @@ pub fn measure_points(
                 .map(|p| p[2]),
             2,
         );
+        // The legs join the trunk from below: a third of the way up from the underside
+        // the section is trunk only.
         let floor = if underside.is_finite() {
-            underside
+            underside + RUMP_CUT * (h[2] - underside)
         } else {
             0.5 * h[2]
         };
@@ -363,15 +393,15 @@ pub fn measure_points(
             .collect();
         if slab.len() >= MIN_SECTION_POINTS {
             let cover = coverage(&slab);
-            if cover >= params.both_sides_coverage {
-                if let Some((t_lo, t_hi)) = side_extremes(&slab, cap) {
-                    rump_width = t_hi - t_lo;
-                }
+            let sides = side_extremes(&slab, side_cap(&slab));
+            if let (Some((t_lo, t_hi)), true) = (sides, cover >= params.both_sides_coverage) {
+                rump_width = t_hi - t_lo;
                 rump.points = loop_at(h[0], &convex_hull(&slab).1);
             } else {
                 notes.push(format!(
-                    "rump section seen on one side only ({:.0}% of directions): rump width not observable",
-                    cover * 100.0
+                    "rump section not seen on both sides ({:.0}% of directions, side walls {}): rump width not observable",
+                    cover * 100.0,
+                    if sides.is_some() { "both" } else { "not both" }
                 ));
             }
         } else {
@@ -416,39 +446,54 @@ pub fn measure_points(
     let mut shoulder = None;
     if withers_z.is_finite() && chest_depth.is_finite() {
         let z_sh = withers_z - params.shoulder_drop * chest_depth;
-        // The front outline from low on the chest upwards, until the neck.
+        // The front outline from low on the chest up to the shoulder height; the neck
+        // shows as a forward jump of the outline that lasts (two bands in a row more
+        // than a tenth of the leg base ahead of the median of the bands below).
         let z_start = chest_floor_z + 0.1 * chest_depth;
-        let mut best: Option<(f64, f64, f64, usize)> = None; // (s, t, z, n)
-        let mut prev: Option<f64> = None;
-        let mut at_shoulder = None;
+        let mut bands: Vec<(f64, f64, f64, usize)> = Vec::new(); // (z, s, t, n)
         let mut z = z_start;
-        while z <= z_sh + band {
+        while z <= z_sh + 2.0 * band {
             if let Some((t, s, n)) = outline(z, true) {
-                if prev.is_some_and(|p| s - p > 0.1 * base) {
-                    break; // the neck
-                }
-                prev = Some(s);
-                if best.is_none_or(|(bs, ..)| s > bs) {
-                    best = Some((s, t, z, n));
-                }
-                if (z - z_sh).abs() <= 0.5 * band {
-                    at_shoulder = Some((s, t, z, n));
-                }
+                bands.push((z, s, t, n));
             }
             z += band;
         }
-        if at_shoulder.is_none() {
-            at_shoulder = outline(z_sh, true)
-                .filter(|(_, s, _)| prev.is_none_or(|p| s - p <= 0.1 * base))
-                .map(|(t, s, n)| (s, t, z_sh, n));
-        }
-        if let Some((s, t, z, n)) = at_shoulder.or(best) {
-            if at_shoulder.is_none() {
-                notes.push(format!(
-                    "point of shoulder height {z_sh:.3} m is covered by the neck: the most forward chest point below it is used"
-                ));
-                confidence *= 0.85;
+        let jump = 0.1 * base;
+        let mut neck_at = bands.len();
+        for i in 3..bands.len() {
+            let mut below: Vec<f64> = bands[i.saturating_sub(4)..i].iter().map(|b| b.1).collect();
+            let m = super::axis::quantile(&mut below, 0.5);
+            let ahead = |k: usize| bands.get(k).is_some_and(|b| b.1 - m > jump);
+            if ahead(i) && (ahead(i + 1) || i + 1 == bands.len()) {
+                neck_at = i;
+                break;
             }
+        }
+        let below_neck = &bands[..neck_at];
+        let at = below_neck
+            .iter()
+            .filter(|b| (b.0 - z_sh).abs() <= 0.5 * band + 1e-9)
+            .max_by(|x, y| x.1.total_cmp(&y.1));
+        let chosen = match at {
+            Some(b) => Some(*b),
+            None => {
+                // Covered by the neck: the most forward outline of the bands just below
+                // it (the chest's front is flat in height near its extreme).
+                let from = below_neck.len().saturating_sub(3);
+                let pick = below_neck[from..]
+                    .iter()
+                    .copied()
+                    .max_by(|x, y| x.1.total_cmp(&y.1));
+                if pick.is_some() {
+                    notes.push(format!(
+                        "point of shoulder height {z_sh:.3} m is covered by the neck: the chest's front just below the neck is used"
+                    ));
+                    confidence *= 0.85;
+                }
+                pick
+            }
+        };
+        if let Some((z, s, t, n)) = chosen {
             shoulder = Some(([s, t, z], n));
         }
     }
@@ -469,7 +514,7 @@ pub fn measure_points(
         ("withers_height", withers_z),
         ("hip_height", hip_z),
         ("back_height", back_z),
-        ("chest_depth", chest_depth),
+        ("chest_depth", chest_depth_seen),
         ("chest_width", chest_width),
         ("rump_width", rump_width),
         ("body_length", body_length),
@@ -508,7 +553,7 @@ pub fn measure_points(
         withers_height_m: withers_z,
         hip_height_m: hip_z,
         back_height_m: back_z,
-        chest_depth_m: chest_depth,
+        chest_depth_m: chest_depth_seen,
         chest_width_m: chest_width,
         rump_width_m: rump_width,
         body_length_m: body_length,

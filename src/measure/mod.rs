@@ -79,7 +79,7 @@ pub enum MeasureError {
 /// | `section_half` | 0.3 | half thickness of a section slab, front-leg thicknesses |
 /// | `shoulder_drop` | 0.5 | point of shoulder this fraction of the chest depth below the withers |
 /// | `pin_drop` | 0.3 | pin bone this fraction of the chest depth below the hips |
-/// | `both_sides_coverage` | 0.8 | a section seen on both sides covers at least this fraction of directions |
+/// | `both_sides_coverage` | 0.6 | a section seen on both sides covers at least this fraction of directions |
 /// | `weight` | Schaeffer; Canul-Solis | see [`weight`] |
 ///
 /// `shoulder_drop` and `pin_drop` are body proportions: the point of shoulder sits about
@@ -115,7 +115,7 @@ impl Default for MeasureParams {
             section_half: 0.3,
             shoulder_drop: 0.5,
             pin_drop: 0.3,
-            both_sides_coverage: 0.8,
+            both_sides_coverage: 0.6,
             weight: weight::WeightParams::default(),
         }
     }

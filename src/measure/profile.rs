@@ -193,6 +193,12 @@ fn trimmed_fit<const N: usize>(
 /// Noise moves single points past the outline; the fit averages it out, where the
 /// highest point alone would sit about two noise deviations beyond the surface.
 pub fn cap_extreme(points: &[[f64; 2]], cap: f64) -> Option<([f64; 2], usize)> {
+    cap_vertex(points, cap).map(|(p, n, _)| (p, n))
+}
+
+/// [`cap_extreme`], also telling whether the extreme is the fitted vertex (a maximum
+/// seen on both of its sides) rather than the end of the points.
+pub fn cap_vertex(points: &[[f64; 2]], cap: f64) -> Option<([f64; 2], usize, bool)> {
     let top = kth_largest(points.iter().map(|p| p[1]), 2);
     let cap_pts: Vec<[f64; 2]> = points
         .iter()
@@ -221,11 +227,11 @@ pub fn cap_extreme(points: &[[f64; 2]], cap: f64) -> Option<([f64; 2], usize)> {
     if c[2] < 0.0 {
         let u = -c[1] / (2.0 * c[2]);
         if u >= lo && u <= hi {
-            return Some(([u + u0, f(u)], used));
+            return Some(([u + u0, f(u)], used, true));
         }
     }
     let u = if f(lo) > f(hi) { lo } else { hi };
-    Some(([u + u0, f(u)], used))
+    Some(([u + u0, f(u)], used, false))
 }
 
 /// The highest point of a smooth top surface `z(s, t)` sampled by noisy points: a

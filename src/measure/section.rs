@@ -15,7 +15,8 @@
 //! highest point of the section (the dorsal midline, the most reliable surface of the
 //! back), which is only right when the top of the back was seen: the completion is used
 //! only if the highest point has seen points on both of its sides within the section's
-//! top [`TOP_BAND`] (otherwise the girth is not observable and is NaN).
+//! top [`TOP_BAND`], and the measurer uses it only when the chest floor was also seen
+//! as a minimum (otherwise the girth is not observable and is NaN).
 
 /// Sectors of the coverage histogram.
 pub const COVERAGE_BINS: usize = 36;

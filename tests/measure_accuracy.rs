@@ -1,0 +1,141 @@
+//! The measurer against the simulator's exact truth, on fixed seeds never used while
+//! tuning it (`accuracy` prints the same table for any seed). Each dimension has its
+//! error budget written here; a change that pushes a mean relative error past it fails.
+//!
+//! Budgets are what the measurer reaches today, with a margin, not the project's goals
+//! (1 % linear, 2.5 % girth); see the README's accuracy table for both.
+
+use livestock_perception::accuracy::{self, stats, Mode, Outcome};
+use livestock_perception::measure::{measure, MeasureError, MeasureParams};
+use livestock_perception::species::Species;
+
+fn run(mode: Mode, cattle: u64, sheep: u64, seed: u64) -> Vec<Outcome> {
+    let params = MeasureParams::default();
+    let mut out = Vec::new();
+    for (species, n) in [(Species::Cattle, cattle), (Species::Sheep, sheep)] {
+        for i in 0..n {
+            let case = accuracy::case(species, seed, i);
+            out.push(accuracy::run(&case, mode, &params).expect("the chain runs"));
+        }
+    }
+    out
+}
+
+/// `(dimension, largest mean relative error, most animals it may be NaN on)`.
+fn check(outcomes: &[Outcome], budget: &[(&str, f64, usize)]) {
+    let failed = outcomes.iter().filter(|o| o.measured.is_err()).count();
+    assert_eq!(failed, 0, "every animal is measured");
+    for d in stats(outcomes) {
+        let (_, mean, missing) = budget
+            .iter()
+            .find(|b| b.0 == d.name)
+            .copied()
+            .unwrap_or_else(|| panic!("no budget for {}", d.name));
+        assert!(
+            d.missing <= missing,
+            "{}: not measured on {} animals (at most {missing})",
+            d.name,
+            d.missing
+        );
+        if mean.is_finite() && !d.errors.is_empty() {
+            assert!(
+                d.mean_abs() <= mean,
+                "{}: mean relative error {:.3}% over its budget {:.3}%",
+                d.name,
+                100.0 * d.mean_abs(),
+                100.0 * mean
+            );
+        }
+    }
+}
+
+#[test]
+fn the_rig_measures_cattle_and_sheep_within_budget() {
+    let outcomes = run(Mode::Rig, 12, 6, 20_261_215);
+    check(
+        &outcomes,
+        &[
+            ("withers_height", 0.005, 0),
+            ("hip_height", 0.005, 0),
+            ("back_height", 0.005, 0),
+            ("chest_depth", 0.025, 2),
+            ("chest_width", 0.015, 3),
+            ("rump_width", 0.025, 9),
+            ("body_length", 0.05, 1),
+            ("heart_girth", 0.015, 0),
+        ],
+    );
+}
+
+#[test]
+fn one_side_frame_measures_heights_and_leaves_widths_nan() {
+    let outcomes = run(Mode::Frame, 6, 3, 77_001);
+    check(
+        &outcomes,
+        &[
+            ("withers_height", 0.015, 0),
+            ("hip_height", 0.015, 0),
+            ("back_height", 0.015, 0),
+            ("chest_depth", 0.12, 9),
+            ("chest_width", f64::NAN, 9),
+            ("rump_width", f64::NAN, 9),
+            ("body_length", 0.08, 4),
+            ("heart_girth", 0.2, 9),
+        ],
+    );
+    for o in &outcomes {
+        let m = o.measured.as_ref().expect("measured");
+        // The far side is never seen: widths are not guessed.
+        assert!(m.chest_width_m.is_nan() && m.rump_width_m.is_nan());
+        assert!(m.confidence < 0.8, "one side only lowers the confidence");
+    }
+}
+
+#[test]
+fn a_turned_and_moved_animal_measures_the_same() {
+    let case = accuracy::case(Species::Cattle, 5, 0);
+    let params = MeasureParams::default();
+    let o = accuracy::run(&case, Mode::Rig, &params).expect("runs");
+    let base = o.measured.expect("measured");
+    // The same points, turned 140 degrees about the vertical and moved on the ground.
+    let pts = &o.animal;
+    let (s, c) = 140f32.to_radians().sin_cos();
+    let moved: Vec<[f32; 3]> = pts
+        .iter()
+        .map(|p| [c * p[0] - s * p[1] + 3.0, s * p[0] + c * p[1] - 1.5, p[2]])
+        .collect();
+    let m = measure(&moved, Species::Cattle, &params).expect("measured");
+    for (a, b) in [
+        (base.withers_height_m, m.withers_height_m),
+        (base.hip_height_m, m.hip_height_m),
+        (base.heart_girth_m, m.heart_girth_m),
+        (base.body_length_m, m.body_length_m),
+        (base.chest_width_m, m.chest_width_m),
+    ] {
+        assert!((a - b).abs() / a < 0.005, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn too_few_points_and_shapeless_clouds_are_errors() {
+    let p = MeasureParams::default();
+    let few = vec![[0.0f32, 0.0, 1.0]; 50];
+    assert!(matches!(
+        measure(&few, Species::Cattle, &p),
+        Err(MeasureError::TooFewPoints { points: 50, .. })
+    ));
+    let nan = vec![[f32::NAN; 3]; 1000];
+    assert!(matches!(
+        measure(&nan, Species::Sheep, &p),
+        Err(MeasureError::TooFewPoints { points: 0, .. })
+    ));
+    // A cube of points is not elongated.
+    let cube: Vec<[f32; 3]> = (0..1000)
+        .map(|k| {
+            let (i, j, l) = (k % 10, (k / 10) % 10, k / 100);
+            [i as f32 * 0.05, j as f32 * 0.05, 0.1 + l as f32 * 0.05]
+        })
+        .collect();
+    let e = measure(&cube, Species::Cattle, &p).expect_err("no axis");
+    assert!(e.to_string().contains("no body axis"), "{e}");
+}
