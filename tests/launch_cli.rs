@@ -65,7 +65,9 @@ fn write_script(path: &Path, body: &str) {
 
 /// A temp dir with the stand-in nodes:
 /// - `echo.sh ARGS`: prints its arguments and `$ROS_DOMAIN_ID $GREETING`, a line on
-///   stderr, and exits with `$EXIT` (default 0);
+///   stderr, and exits with `$EXIT` (default 0); with `AFTER_WAITER` set it first waits
+///   until a waiter has set its traps (so that the SIGINT its exit brings is one the
+///   waiter handles, however loaded the machine);
 /// - `waiter.sh`: prints `ready`, then on SIGINT prints `got INT` and exits 0 (on
 ///   SIGTERM `got TERM`);
 /// - `stubborn.sh`: prints `ready` and ignores SIGINT;
@@ -74,7 +76,7 @@ fn scripts() -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("temp dir");
     write_script(
         &dir.path().join("echo.sh"),
-        "#!/bin/sh\necho \"args: $*\"\necho \"env: ${ROS_DOMAIN_ID:-unset} ${GREETING:-none}\"\necho \"on stderr\" >&2\nexit \"${EXIT:-0}\"\n",
+        "#!/bin/sh\nif [ -n \"${AFTER_WAITER:-}\" ]; then\n  while [ ! -e \"$(dirname \"$0\")/waiter.ready\" ]; do sleep 0.02; done\nfi\necho \"args: $*\"\necho \"env: ${ROS_DOMAIN_ID:-unset} ${GREETING:-none}\"\necho \"on stderr\" >&2\nexit \"${EXIT:-0}\"\n",
     );
     write_script(
         &dir.path().join("waiter.sh"),
@@ -466,7 +468,10 @@ fn a_dying_node_stops_the_others_and_fails_the_launch() {
         r#"
 launch:
 - node: {exec: "./waiter.sh", name: "waiter"}
-- node: {exec: "./echo.sh", name: "bad", env: [{name: "EXIT", value: "3"}]}
+- node:
+    exec: "./echo.sh"
+    name: "bad"
+    env: [{name: "EXIT", value: "3"}, {name: "AFTER_WAITER", value: "1"}]
 "#,
     );
     let mut running = Running::start(launch().arg(&file));
@@ -497,7 +502,11 @@ fn on_exit_shutdown_stops_the_launch_when_that_node_finishes() {
         r#"
 launch:
 - node: {exec: "./waiter.sh", name: "waiter"}
-- node: {exec: "./echo.sh", name: "source", on_exit: "shutdown"}
+- node:
+    exec: "./echo.sh"
+    name: "source"
+    on_exit: "shutdown"
+    env: [{name: "AFTER_WAITER", value: "1"}]
 "#,
     );
     let mut running = Running::start(launch().arg(&file));
