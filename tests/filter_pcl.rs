@@ -5,8 +5,18 @@
 //!
 //! The clouds: simulated barn frames (the `camera_driver` binary, 176 x 132 and 320 x 240,
 //! NaN pixels included), a ground plane lying exactly at z = 0 (with -0.0 among its z) and
-//! objects on it, and PCL's own test clouds from tests/data/pcl. The tools are required:
-//! without them these tests fail and say to install pcl-tools.
+//! objects on it, and PCL's own test clouds from tests/data/pcl.
+//!
+//! PCL's answers are recorded in tests/data/pcl_reference/ (see `support/pcl_reference.rs`)
+//! and checked on every run; where PCL's tools are on PATH they also run live. A recorded
+//! voxel grid keeps its count and its centroids as a tolerance hash (one bit per
+//! coordinate; the centroids themselves would take megabytes), which passes centroids within
+//! 1e-5 m of PCL's and fails any 4e-5 m off; live, each centroid is held to 1e-5 m. Re-record
+//! with
+//! `cargo test --release --test filter_pcl --test segment_pcl -- --ignored`.
+
+#[path = "support/pcl_reference.rs"]
+mod pcl_reference;
 
 use livestock_perception::cloud::Cloud;
 use livestock_perception::filter::{
@@ -14,6 +24,9 @@ use livestock_perception::filter::{
     StatisticalParams, VoxelParams,
 };
 use livestock_perception::io::{read_cloud, write_cloud};
+use pcl_reference::{
+    base64, field, fields, hash_field, unbase64, Answer, Book, Fnv, Source, ToleranceHash,
+};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -22,15 +35,10 @@ const FILTER: &str = env!("CARGO_BIN_EXE_filter");
 
 /// The path of a PCL tool, or a failure telling how to install it.
 fn tool(name: &str) -> PathBuf {
-    let found = std::env::var_os("PATH").and_then(|paths| {
-        std::env::split_paths(&paths)
-            .map(|d| d.join(name))
-            .find(|p| p.is_file())
-    });
-    found.unwrap_or_else(|| {
+    pcl_reference::tool(name).unwrap_or_else(|| {
         panic!(
-            "{name} is not on PATH: these conformance tests need PCL's command-line tools; \
-             install them with `apt-get install -y --no-install-recommends pcl-tools`"
+            "{name} is not on PATH: install PCL's command-line tools with \
+             `apt-get install -y --no-install-recommends pcl-tools`"
         )
     })
 }
@@ -166,18 +174,153 @@ fn clouds(dir: &Path) -> Vec<(String, PathBuf)> {
     ]
 }
 
-#[test]
-fn voxel_grid_matches_pcl_counts_and_centroids() {
+/// How far our centroids may be from PCL's, in metres.
+const CENTROID_TOLERANCE_M: f64 = 1e-5;
+
+/// PCL's voxel grid: how many voxels, and its centroids in PCL's order as a
+/// [`ToleranceHash`] (recorded) or in full (live).
+struct Voxels {
+    count: usize,
+    hash: ToleranceHash,
+    centroids: Option<Vec<[f32; 3]>>,
+}
+
+fn coordinates(cloud: &Cloud) -> impl Iterator<Item = f32> + '_ {
+    cloud.points().iter().flatten().copied()
+}
+
+impl Voxels {
+    fn of(cloud: &Cloud) -> Voxels {
+        Voxels {
+            count: cloud.len(),
+            hash: ToleranceHash::of(coordinates(cloud), CENTROID_TOLERANCE_M),
+            centroids: Some(cloud.points().to_vec()),
+        }
+    }
+}
+
+impl Answer for Voxels {
+    fn encode(&self) -> String {
+        format!(
+            "count {} cells {:016x} grids {}",
+            self.count,
+            self.hash.cells,
+            base64(&self.hash.grids)
+        )
+    }
+
+    fn decode(line: &str) -> Result<Voxels, String> {
+        let f = fields(line)?;
+        let grids = unbase64(f.get("grids").ok_or("no `grids`")?)?;
+        Ok(Voxels {
+            count: field(&f, "count")?,
+            hash: ToleranceHash {
+                cells: hash_field(&f, "cells")?,
+                grids,
+            },
+            centroids: None,
+        })
+    }
+}
+
+/// Our voxel grid against PCL's: the same count, and the centroids within 1e-5 m of PCL's
+/// (live: each one; recorded: the [`ToleranceHash`], which passes anything within 1e-5 m
+/// and fails anything 4e-5 m off). Returns the largest difference when it is known.
+fn check_voxels(what: &str, ours: &Cloud, source: Source, theirs: &Voxels) -> Option<f32> {
+    assert_eq!(
+        ours.len(),
+        theirs.count,
+        "{what}: voxel count, ours vs {source}"
+    );
+    assert!(
+        theirs.hash.matches(coordinates(ours), CENTROID_TOLERANCE_M),
+        "{what}: a centroid of ours is not within {CENTROID_TOLERANCE_M} m of {source}'s \
+         (its cells differ); with pcl-tools installed the live check names the voxel"
+    );
+    let centroids = theirs.centroids.as_ref()?;
+    // Both list the voxels in PCL's cell order.
+    let mut worst = 0f32;
+    for (i, (a, b)) in ours.points().iter().zip(centroids).enumerate() {
+        let d = (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
+        assert!(
+            f64::from(d) <= CENTROID_TOLERANCE_M,
+            "{what}: voxel {i}: ours {a:?}, {source} {b:?}"
+        );
+        worst = worst.max(d);
+    }
+    Some(worst)
+}
+
+/// The points an outlier filter or crop kept: their number and a hash of their bit
+/// patterns in order.
+#[derive(Debug, PartialEq)]
+struct Kept {
+    count: usize,
+    bits: u64,
+}
+
+impl Kept {
+    fn of(cloud: &Cloud) -> Kept {
+        let bits = finite_bits(cloud);
+        let mut h = Fnv::default();
+        for p in &bits {
+            for &v in p {
+                h.u32(v);
+            }
+        }
+        Kept {
+            count: bits.len(),
+            bits: h.get(),
+        }
+    }
+}
+
+impl Answer for Kept {
+    fn encode(&self) -> String {
+        format!("count {} bits {:016x}", self.count, self.bits)
+    }
+
+    fn decode(line: &str) -> Result<Kept, String> {
+        let f = fields(line)?;
+        Ok(Kept {
+            count: field(&f, "count")?,
+            bits: hash_field(&f, "bits")?,
+        })
+    }
+}
+
+/// Our kept points against PCL's: the same number, bit-identical and in the same order.
+fn check_kept(what: &str, ours: &Cloud, source: Source, theirs: &Kept) {
+    let ours = Kept::of(ours);
+    assert_eq!(
+        ours.count, theirs.count,
+        "{what}: points kept, ours vs {source}"
+    );
+    assert!(
+        ours.bits == theirs.bits,
+        "{what}: the same points as {source}, bit for bit and in the same order"
+    );
+}
+
+const VOXEL_TOOLS: &[&str] = &["pcl_voxel_grid"];
+const OUTLIER_TOOLS: &[&str] = &["pcl_outlier_removal"];
+const CROP_TOOLS: &[&str] = &["pcl_passthrough_filter"];
+
+fn voxel_grid_cases(book: &mut Book) {
     let dir = tempfile::tempdir().expect("temp dir");
     for (name, input) in clouds(dir.path()) {
         let cloud = read_cloud(&input).expect("reads");
+        let input_hash = pcl_reference::cloud_hash(&cloud);
         for leaf in [0.03, 0.01, 0.05] {
-            let theirs = pcl(
-                "pcl_voxel_grid",
-                &input,
-                &dir.path().join("vg.pcd"),
-                &format!("-leaf {leaf},{leaf},{leaf}"),
-            );
+            let what = format!("{name}, leaf {leaf}");
+            let answers = book.answers(&what, input_hash, || {
+                Voxels::of(&pcl(
+                    "pcl_voxel_grid",
+                    &input,
+                    &dir.path().join("vg.pcd"),
+                    &format!("-leaf {leaf},{leaf},{leaf}"),
+                ))
+            });
             let ours = voxel_grid(
                 &cloud,
                 &VoxelParams {
@@ -186,39 +329,38 @@ fn voxel_grid_matches_pcl_counts_and_centroids() {
                 },
             )
             .expect("voxel grid");
-            assert_eq!(ours.len(), theirs.len(), "{name}, leaf {leaf}: voxel count");
-            // Both list the voxels in PCL's cell order.
-            let mut worst = 0f32;
-            for (i, (a, b)) in ours.points().iter().zip(theirs.points()).enumerate() {
-                let d = (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
-                assert!(
-                    d <= 1e-5,
-                    "{name}, leaf {leaf}: voxel {i}: ours {a:?}, PCL {b:?}"
+            for (source, theirs) in answers {
+                let worst = check_voxels(&what, &ours, source, &theirs);
+                eprintln!(
+                    "voxel_grid {what}: {} points -> ours {}, {source} {}; {}",
+                    cloud.len(),
+                    ours.len(),
+                    theirs.count,
+                    match worst {
+                        Some(d) => format!("largest centroid difference {d:.1e} m"),
+                        None => "centroids within tolerance".into(),
+                    }
                 );
-                worst = worst.max(d);
             }
-            eprintln!(
-                "voxel_grid {name} leaf {leaf}: {} points -> ours {}, PCL {}; largest centroid difference {worst:.1e} m",
-                cloud.len(),
-                ours.len(),
-                theirs.len()
-            );
         }
     }
 }
 
-#[test]
-fn statistical_outlier_removal_keeps_pcls_points() {
+fn statistical_outlier_cases(book: &mut Book) {
     let dir = tempfile::tempdir().expect("temp dir");
     for (name, input) in clouds(dir.path()) {
         let cloud = read_cloud(&input).expect("reads");
+        let input_hash = pcl_reference::cloud_hash(&cloud);
         for (k, mul) in [(60, 1.0), (10, 0.5), (30, 2.0)] {
-            let theirs = pcl(
-                "pcl_outlier_removal",
-                &input,
-                &dir.path().join("sor.pcd"),
-                &format!("-method statistical -mean_k {k} -std_dev_mul {mul}"),
-            );
+            let what = format!("{name}, k {k}, mul {mul}");
+            let answers = book.answers(&what, input_hash, || {
+                Kept::of(&pcl(
+                    "pcl_outlier_removal",
+                    &input,
+                    &dir.path().join("sor.pcd"),
+                    &format!("-method statistical -mean_k {k} -std_dev_mul {mul}"),
+                ))
+            });
             let ours = statistical_outlier(
                 &cloud.select(&cloud.finite_indices()),
                 &StatisticalParams {
@@ -226,38 +368,38 @@ fn statistical_outlier_removal_keeps_pcls_points() {
                     stddev_mul: mul,
                 },
             );
-            let (a, b) = (finite_bits(&ours), finite_bits(&theirs));
             assert!(
-                a.len() < cloud.finite_indices().len(),
-                "{name}: something is removed"
+                ours.len() < cloud.finite_indices().len(),
+                "{what}: something is removed"
             );
-            assert_eq!(a.len(), b.len(), "{name}, k {k}, mul {mul}: points kept");
-            assert!(
-                a == b,
-                "{name}, k {k}, mul {mul}: the same points, in the same order"
-            );
-            eprintln!(
-                "statistical_outlier {name} k {k} mul {mul}: {} finite -> ours {}, PCL {} (identical)",
-                cloud.finite_indices().len(),
-                a.len(),
-                b.len()
-            );
+            for (source, theirs) in answers {
+                check_kept(&what, &ours, source, &theirs);
+                eprintln!(
+                    "statistical_outlier {what}: {} finite -> ours {}, {source} {} (identical)",
+                    cloud.finite_indices().len(),
+                    ours.len(),
+                    theirs.count
+                );
+            }
         }
     }
 }
 
-#[test]
-fn radius_outlier_removal_keeps_pcls_points() {
+fn radius_outlier_cases(book: &mut Book) {
     let dir = tempfile::tempdir().expect("temp dir");
     for (name, input) in clouds(dir.path()) {
         let cloud = read_cloud(&input).expect("reads");
+        let input_hash = pcl_reference::cloud_hash(&cloud);
         for (radius, min) in [(0.05, 10), (0.02, 3), (0.03, 1)] {
-            let theirs = pcl(
-                "pcl_outlier_removal",
-                &input,
-                &dir.path().join("ror.pcd"),
-                &format!("-method radius -radius {radius} -min_pts {min}"),
-            );
+            let what = format!("{name}, r {radius}, min {min}");
+            let answers = book.answers(&what, input_hash, || {
+                Kept::of(&pcl(
+                    "pcl_outlier_removal",
+                    &input,
+                    &dir.path().join("ror.pcd"),
+                    &format!("-method radius -radius {radius} -min_pts {min}"),
+                ))
+            });
             let ours = radius_outlier(
                 &cloud.select(&cloud.finite_indices()),
                 &RadiusParams {
@@ -265,31 +407,24 @@ fn radius_outlier_removal_keeps_pcls_points() {
                     min_neighbors: min,
                 },
             );
-            let (a, b) = (finite_bits(&ours), finite_bits(&theirs));
-            assert_eq!(
-                a.len(),
-                b.len(),
-                "{name}, r {radius}, min {min}: points kept"
-            );
-            assert!(
-                a == b,
-                "{name}, r {radius}, min {min}: the same points, in order"
-            );
-            eprintln!(
-                "radius_outlier {name} r {radius} min {min}: {} finite -> ours {}, PCL {} (identical)",
-                cloud.finite_indices().len(),
-                a.len(),
-                b.len()
-            );
+            for (source, theirs) in answers {
+                check_kept(&what, &ours, source, &theirs);
+                eprintln!(
+                    "radius_outlier {what}: {} finite -> ours {}, {source} {} (identical)",
+                    cloud.finite_indices().len(),
+                    ours.len(),
+                    theirs.count
+                );
+            }
         }
     }
 }
 
-#[test]
-fn crop_keeps_the_set_pcls_pass_through_keeps() {
+fn crop_cases(book: &mut Book) {
     let dir = tempfile::tempdir().expect("temp dir");
     for (name, input) in clouds(dir.path()) {
         let cloud = read_cloud(&input).expect("reads");
+        let input_hash = pcl_reference::cloud_hash(&cloud);
         let finite: Vec<[f32; 3]> = cloud
             .points()
             .iter()
@@ -312,45 +447,43 @@ fn crop_keeps_the_set_pcls_pass_through_keeps() {
             boxes.push(([-1.0, -1.0], [1.0, 0.0]));
         }
         for ([x0, z0], [x1, z1]) in boxes {
-            let first = pcl(
-                "pcl_passthrough_filter",
-                &input,
-                &dir.path().join("px.pcd"),
-                &format!("-field x -min {x0} -max {x1} -keep 0"),
-            );
-            let theirs = pcl(
-                "pcl_passthrough_filter",
-                &dir.path().join("px.pcd"),
-                &dir.path().join("pz.pcd"),
-                &format!("-field z -min {z0} -max {z1} -keep 0"),
-            );
-            assert_eq!(first.len(), finite_bits(&first).len());
+            let what = format!("{name}: x {x0}..{x1}, z {z0}..{z1}");
+            let answers = book.answers(&what, input_hash, || {
+                let first = pcl(
+                    "pcl_passthrough_filter",
+                    &input,
+                    &dir.path().join("px.pcd"),
+                    &format!("-field x -min {x0} -max {x1} -keep 0"),
+                );
+                assert_eq!(first.len(), finite_bits(&first).len());
+                Kept::of(&pcl(
+                    "pcl_passthrough_filter",
+                    &dir.path().join("px.pcd"),
+                    &dir.path().join("pz.pcd"),
+                    &format!("-field z -min {z0} -max {z1} -keep 0"),
+                ))
+            });
             let p = CropParams {
                 min: [x0, f32::NEG_INFINITY, z0],
                 max: [x1, f32::INFINITY, z1],
                 ..CropParams::default()
             };
             let ours = crop(&cloud, &p).expect("crops");
-            let (a, b) = (finite_bits(&ours), finite_bits(&theirs));
-            assert!(
-                a == b,
-                "{name}: x {x0}..{x1}, z {z0}..{z1}: ours {}, PCL {}",
-                a.len(),
-                b.len()
-            );
-            eprintln!(
-                "crop {name} x {x0}..{x1} z {z0}..{z1}: ours {}, PCL {} (identical)",
-                a.len(),
-                b.len()
-            );
+            for (source, theirs) in answers {
+                check_kept(&what, &ours, source, &theirs);
+                eprintln!(
+                    "crop {what}: ours {}, {source} {} (identical)",
+                    finite_bits(&ours).len(),
+                    theirs.count
+                );
+            }
         }
     }
 }
 
 /// The node binary offline, as the issue gives it: `filter --input IN.pcd --output OUT.pcd
 /// --ros-args -p chain:="[voxel_grid]" -p voxel_grid.leaf_size:=0.03`, against PCL.
-#[test]
-fn filter_binary_voxel_grid_matches_pcl() {
+fn filter_binary_cases(book: &mut Book) {
     let dir = tempfile::tempdir().expect("temp dir");
     let input = barn_frame(dir.path(), 176, 132);
     let output = dir.path().join("ours.pcd");
@@ -375,17 +508,76 @@ fn filter_binary_voxel_grid_matches_pcl() {
         String::from_utf8_lossy(&out.stderr)
     );
     let ours = read_cloud(&output).expect("reads");
-    let theirs = pcl(
-        "pcl_voxel_grid",
-        &input,
-        &dir.path().join("pcl.pcd"),
-        "-leaf 0.03,0.03,0.03",
-    );
-    assert_eq!(ours.len(), theirs.len());
-    for (a, b) in ours.points().iter().zip(theirs.points()) {
-        assert!(
-            (0..3).all(|k| (a[k] - b[k]).abs() <= 1e-5),
-            "ours {a:?}, PCL {b:?}"
-        );
+    let input_hash = pcl_reference::cloud_hash(&read_cloud(&input).expect("reads"));
+    let what = "filter binary, barn 176x132, leaf 0.03";
+    let answers = book.answers(what, input_hash, || {
+        Voxels::of(&pcl(
+            "pcl_voxel_grid",
+            &input,
+            &dir.path().join("pcl.pcd"),
+            "-leaf 0.03,0.03,0.03",
+        ))
+    });
+    for (source, theirs) in answers {
+        check_voxels(what, &ours, source, &theirs);
+    }
+}
+
+/// The checks, by the name of their file in tests/data/pcl_reference/, and the PCL tools
+/// each runs.
+type Cases = fn(&mut Book);
+const CASES: &[(&str, &[&str], Cases)] = &[
+    ("voxel_grid", VOXEL_TOOLS, voxel_grid_cases),
+    (
+        "statistical_outlier",
+        OUTLIER_TOOLS,
+        statistical_outlier_cases,
+    ),
+    ("radius_outlier", OUTLIER_TOOLS, radius_outlier_cases),
+    ("crop", CROP_TOOLS, crop_cases),
+    ("filter_binary", VOXEL_TOOLS, filter_binary_cases),
+];
+
+fn check(name: &str) {
+    let (_, tools, cases) = CASES.iter().find(|c| c.0 == name).expect("a known check");
+    let mut book = Book::open(name, tools);
+    cases(&mut book);
+    book.finish();
+}
+
+#[test]
+fn voxel_grid_matches_pcl_counts_and_centroids() {
+    check("voxel_grid");
+}
+
+#[test]
+fn statistical_outlier_removal_keeps_pcls_points() {
+    check("statistical_outlier");
+}
+
+#[test]
+fn radius_outlier_removal_keeps_pcls_points() {
+    check("radius_outlier");
+}
+
+#[test]
+fn crop_keeps_the_set_pcls_pass_through_keeps() {
+    check("crop");
+}
+
+#[test]
+fn filter_binary_voxel_grid_matches_pcl() {
+    check("filter_binary");
+}
+
+/// Re-records PCL's answers for this file's tests from the live tools (and checks ours
+/// against them): `cargo test --release --test filter_pcl --test segment_pcl -- --ignored`.
+#[test]
+#[ignore = "re-records tests/data/pcl_reference/ from PCL's tools (needs pcl-tools)"]
+fn record_pcl_answers() {
+    for (name, tools, cases) in CASES {
+        let mut book = Book::record(name, tools);
+        cases(&mut book);
+        book.finish();
     }
 }
