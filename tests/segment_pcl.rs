@@ -9,26 +9,32 @@
 //! at 3 cm). The clusters are compared on what the node clusters: the points off its
 //! ground plane.
 //!
-//! These tests need pcl-tools; without it they fail, saying how to install it.
+//! PCL's answers are recorded in tests/data/pcl_reference/ (see `support/pcl_reference.rs`;
+//! a plane as PCL's inlier count and coefficients, clusters as their sizes and a hash of
+//! each one's sorted point indices) and checked on every run; where PCL's tools are on
+//! PATH they also run live. Re-record with
+//! `cargo test --release --test filter_pcl --test segment_pcl -- --ignored`.
+
+#[path = "support/pcl_reference.rs"]
+mod pcl_reference;
 
 use livestock_perception::camera::{CameraModel, SimConfig, Simulator, Species};
 use livestock_perception::cloud::Cloud;
 use livestock_perception::filter::{voxel_grid, VoxelParams};
 use livestock_perception::io::{read_cloud, write_cloud};
 use livestock_perception::segment::{
-    euclidean_clusters, fit_plane, least_squares_plane, segment, ClusterParams, RansacParams,
-    SegmentParams,
+    euclidean_clusters, fit_plane, least_squares_plane, segment, ClusterParams, PlaneFit,
+    RansacParams, SegmentParams,
 };
+use pcl_reference::{cloud_hash, field, fields, indices_hash, Answer, Book, Source};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn require(tool: &str) {
-    let found = std::env::var_os("PATH")
-        .is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join(tool).is_file()));
     assert!(
-        found,
-        "{tool} not found: install PCL's tools (apt-get install -y --no-install-recommends pcl-tools) to run the conformance tests"
+        pcl_reference::tool(tool).is_some(),
+        "{tool} not found: install PCL's tools (apt-get install -y --no-install-recommends pcl-tools) to run the conformance tests live"
     );
 }
 
@@ -98,6 +104,30 @@ struct PclPlane {
     refit_gap_deg: f64,
 }
 
+impl Answer for PclPlane {
+    fn encode(&self) -> String {
+        let [a, b, c, d] = self.coefficients;
+        format!(
+            "inliers {} a {a} b {b} c {c} d {d} refit_gap_deg {}",
+            self.inliers, self.refit_gap_deg
+        )
+    }
+
+    fn decode(line: &str) -> Result<PclPlane, String> {
+        let f = fields(line)?;
+        Ok(PclPlane {
+            inliers: field(&f, "inliers")?,
+            coefficients: [
+                field(&f, "a")?,
+                field(&f, "b")?,
+                field(&f, "c")?,
+                field(&f, "d")?,
+            ],
+            refit_gap_deg: field(&f, "refit_gap_deg")?,
+        })
+    }
+}
+
 fn pcl_plane(input: &Path, dir: &Path) -> PclPlane {
     let out = dir.join("plane_out.pcd");
     let text = run(
@@ -153,16 +183,24 @@ fn angle_deg(a: [f64; 4], b: [f64; 4]) -> f64 {
     c.clamp(0.0, 1.0).acos().to_degrees()
 }
 
-fn check_plane(name: &str, cloud: &Cloud) {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let input = dir.path().join("in.pcd");
-    write_cloud(&input, cloud).expect("write");
-    let pcl = pcl_plane(&input, dir.path());
+fn check_plane(book: &mut Book, name: &str, cloud: &Cloud) {
+    let answers = book.answers(name, cloud_hash(cloud), || {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let input = dir.path().join("in.pcd");
+        write_cloud(&input, cloud).expect("write");
+        pcl_plane(&input, dir.path())
+    });
     let ours = fit_plane(cloud.points(), &RansacParams::default()).expect("a plane");
+    for (source, pcl) in answers {
+        compare_plane(name, cloud, &ours, source, &pcl);
+    }
+}
+
+fn compare_plane(name: &str, cloud: &Cloud, ours: &PlaneFit, source: Source, pcl: &PclPlane) {
     let diff = ours.inliers.len().abs_diff(pcl.inliers) as f64 / pcl.inliers as f64;
     let angle = angle_deg(ours.coefficients, pcl.coefficients);
     eprintln!(
-        "{name}: {} points, inliers ours {} PCL {} ({:.3}%), normal angle {:.4} deg, refit ours {:?}, PCL's plane vs least squares of its inliers {:.4} deg",
+        "{name}: {} points, inliers ours {} {source} {} ({:.3}%), normal angle {:.4} deg, refit ours {:?}, PCL's plane vs least squares of its inliers {:.4} deg",
         cloud.len(),
         ours.inliers.len(),
         pcl.inliers,
@@ -177,7 +215,7 @@ fn check_plane(name: &str, cloud: &Cloud) {
         // many inliers, and the least-squares plane of them.
         assert!(
             ours.inliers.len() >= pcl.inliers,
-            "{name}: PCL kept an unrefined plane, and ours has fewer inliers ({} < {})",
+            "{name}: {source} kept an unrefined plane, and ours has fewer inliers ({} < {})",
             ours.inliers.len(),
             pcl.inliers
         );
@@ -190,10 +228,64 @@ fn check_plane(name: &str, cloud: &Cloud) {
     }
     assert!(
         diff <= 0.01,
-        "{name}: inliers differ by {:.2}%",
+        "{name}: inliers differ from {source}'s by {:.2}%",
         diff * 100.0
     );
-    assert!(angle <= 0.5, "{name}: normals {angle} degrees apart");
+    assert!(
+        angle <= 0.5,
+        "{name}: normals {angle} degrees apart (ours vs {source})"
+    );
+}
+
+/// PCL's clusters: each one's size and the hash of its sorted point indices, in PCL's
+/// order (largest first).
+struct PclClusters(Vec<(usize, u64)>);
+
+impl PclClusters {
+    fn of(clusters: &[Vec<usize>]) -> PclClusters {
+        PclClusters(clusters.iter().map(|c| cluster_id(c)).collect())
+    }
+}
+
+/// A cluster's size and the hash of its sorted indices.
+fn cluster_id(cluster: &[usize]) -> (usize, u64) {
+    let mut sorted = cluster.to_vec();
+    sorted.sort_unstable();
+    (sorted.len(), indices_hash(&sorted))
+}
+
+impl Answer for PclClusters {
+    fn encode(&self) -> String {
+        let list: Vec<String> = self
+            .0
+            .iter()
+            .map(|(n, h)| format!("{n}:{h:016x}"))
+            .collect();
+        format!("count {} clusters {}", self.0.len(), list.join(","))
+    }
+
+    fn decode(line: &str) -> Result<PclClusters, String> {
+        let f = fields(line)?;
+        let count: usize = field(&f, "count")?;
+        let list = f.get("clusters").copied().unwrap_or_default();
+        let clusters = list
+            .split(',')
+            .filter(|c| !c.is_empty())
+            .map(|c| {
+                let (n, h) = c.split_once(':').ok_or(format!("bad cluster `{c}`"))?;
+                let n = n.parse().map_err(|_| format!("bad cluster size `{n}`"))?;
+                let h = u64::from_str_radix(h, 16).map_err(|_| format!("bad hash `{h}`"))?;
+                Ok((n, h))
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        if clusters.len() != count {
+            return Err(format!(
+                "{count} clusters announced, {} listed",
+                clusters.len()
+            ));
+        }
+        Ok(PclClusters(clusters))
+    }
 }
 
 /// PCL's clusters of `cloud`, each as indices into `cloud` (matched by coordinates: the
@@ -260,39 +352,42 @@ fn pcl_clusters(cloud: &Cloud) -> Vec<Vec<usize>> {
         .collect()
 }
 
-fn check_clusters(name: &str, cloud: &Cloud) {
+fn check_clusters(book: &mut Book, name: &str, cloud: &Cloud) {
+    let answers = book.answers(name, cloud_hash(cloud), || {
+        PclClusters::of(&pcl_clusters(cloud))
+    });
     let ours = euclidean_clusters(cloud.points(), &ClusterParams::default())
         .expect("clusters")
         .clusters;
-    let pcl = pcl_clusters(cloud);
-    let sizes = |c: &[Vec<usize>]| c.iter().map(Vec::len).collect::<Vec<_>>();
-    eprintln!(
-        "{name}: {} points, clusters ours {:?} PCL {:?}",
-        cloud.len(),
-        sizes(&ours),
-        sizes(&pcl)
-    );
-    assert_eq!(sizes(&ours), sizes(&pcl), "{name}: cluster sizes");
-    let mut label = vec![usize::MAX; cloud.len()];
-    for (l, c) in ours.iter().enumerate() {
-        for &i in c {
-            label[i] = l;
+    let ours: Vec<(usize, u64)> = ours.iter().map(|c| cluster_id(c)).collect();
+    let sizes = |c: &[(usize, u64)]| c.iter().map(|c| c.0).collect::<Vec<_>>();
+    for (source, pcl) in answers {
+        eprintln!(
+            "{name}: {} points, clusters ours {:?} {source} {:?}",
+            cloud.len(),
+            sizes(&ours),
+            sizes(&pcl.0)
+        );
+        assert_eq!(
+            sizes(&ours),
+            sizes(&pcl.0),
+            "{name}: cluster sizes, ours vs {source}"
+        );
+        // The same partition: each of PCL's clusters is exactly one of ours, once.
+        let mut used = vec![false; ours.len()];
+        for (k, c) in pcl.0.iter().enumerate() {
+            let l = ours
+                .iter()
+                .enumerate()
+                .position(|(l, o)| o == c && !used[l])
+                .unwrap_or_else(|| {
+                    panic!(
+                        "{name}: {source}'s cluster {k} ({} points) is not one of ours (the same points)",
+                        c.0
+                    )
+                });
+            used[l] = true;
         }
-    }
-    let mut used = vec![false; ours.len()];
-    for (k, c) in pcl.iter().enumerate() {
-        let l = label[c[0]];
-        assert!(
-            l != usize::MAX,
-            "{name}: PCL cluster {k} is not one of ours"
-        );
-        assert!(
-            c.iter().all(|&i| label[i] == l),
-            "{name}: PCL cluster {k} spans several of ours"
-        );
-        assert!(!used[l], "{name}: two PCL clusters in our cluster {l}");
-        assert_eq!(ours[l].len(), c.len(), "{name}: PCL cluster {k} vs our {l}");
-        used[l] = true;
     }
 }
 
@@ -321,41 +416,95 @@ fn voxelized_frame() -> Cloud {
     )
 }
 
-#[test]
-fn plane_matches_pcl_on_pcl_test_clouds() {
+fn plane_pcl_clouds(book: &mut Book) {
     for name in ["sac_plane_test.pcd", "table_scene_lms400_downsampled.pcd"] {
         let cloud = dense(&read_cloud(&data(name)).expect("read"));
-        check_plane(name, &cloud);
+        check_plane(book, name, &cloud);
     }
 }
 
-#[test]
-fn plane_matches_pcl_on_barn_frames() {
+fn plane_barn_frames(book: &mut Book) {
     for (seed, x) in [(1, 0.0), (2, 0.4), (3, -0.5)] {
-        check_plane(&format!("barn seed {seed}"), &barn(seed, x, (176, 132)));
+        check_plane(
+            book,
+            &format!("barn seed {seed}"),
+            &barn(seed, x, (176, 132)),
+        );
     }
-    check_plane("barn 640x480 voxelized", &voxelized_frame());
-    check_plane("barn 640x480", &barn(12, 0.2, (640, 480)));
+    check_plane(book, "barn 640x480 voxelized", &voxelized_frame());
+    check_plane(book, "barn 640x480", &barn(12, 0.2, (640, 480)));
 }
 
-#[test]
-fn clusters_match_pcl_on_pcl_test_cloud() {
+fn clusters_pcl_cloud(book: &mut Book) {
     let cloud = dense(&read_cloud(&data("table_scene_lms400_downsampled.pcd")).expect("read"));
-    check_clusters("table_scene", &cloud);
+    check_clusters(book, "table_scene", &cloud);
 }
 
-#[test]
-fn clusters_match_pcl_on_barn_frames() {
+fn clusters_barn_frames(book: &mut Book) {
     for (seed, x) in [(1, 0.0), (2, 0.4), (3, -0.5)] {
         let frame = barn(seed, x, (176, 132));
-        check_clusters(&format!("barn seed {seed}, whole frame"), &frame);
+        check_clusters(book, &format!("barn seed {seed}, whole frame"), &frame);
         check_clusters(
+            book,
             &format!("barn seed {seed}, off the ground"),
             &off_ground(&frame),
         );
     }
     check_clusters(
+        book,
         "barn 640x480 voxelized, off the ground",
         &off_ground(&voxelized_frame()),
     );
+}
+
+const PLANE_TOOLS: &[&str] = &["pcl_sac_segmentation_plane"];
+const CLUSTER_TOOLS: &[&str] = &["pcl_cluster_extraction"];
+
+/// The checks, by the name of their file in tests/data/pcl_reference/, and the PCL tools
+/// each runs.
+type Cases = fn(&mut Book);
+const CASES: &[(&str, &[&str], Cases)] = &[
+    ("plane_pcl_clouds", PLANE_TOOLS, plane_pcl_clouds),
+    ("plane_barn_frames", PLANE_TOOLS, plane_barn_frames),
+    ("clusters_pcl_cloud", CLUSTER_TOOLS, clusters_pcl_cloud),
+    ("clusters_barn_frames", CLUSTER_TOOLS, clusters_barn_frames),
+];
+
+fn check(name: &str) {
+    let (_, tools, cases) = CASES.iter().find(|c| c.0 == name).expect("a known check");
+    let mut book = Book::open(name, tools);
+    cases(&mut book);
+    book.finish();
+}
+
+#[test]
+fn plane_matches_pcl_on_pcl_test_clouds() {
+    check("plane_pcl_clouds");
+}
+
+#[test]
+fn plane_matches_pcl_on_barn_frames() {
+    check("plane_barn_frames");
+}
+
+#[test]
+fn clusters_match_pcl_on_pcl_test_cloud() {
+    check("clusters_pcl_cloud");
+}
+
+#[test]
+fn clusters_match_pcl_on_barn_frames() {
+    check("clusters_barn_frames");
+}
+
+/// Re-records PCL's answers for this file's tests from the live tools (and checks ours
+/// against them): `cargo test --release --test filter_pcl --test segment_pcl -- --ignored`.
+#[test]
+#[ignore = "re-records tests/data/pcl_reference/ from PCL's tools (needs pcl-tools)"]
+fn record_pcl_answers() {
+    for (name, tools, cases) in CASES {
+        let mut book = Book::record(name, tools);
+        cases(&mut book);
+        book.finish();
+    }
 }
