@@ -306,7 +306,7 @@ impl Book {
 /// Parses `word VALUE` pairs (`count 12 bits 00ff...`) into a map.
 pub fn fields(line: &str) -> Result<BTreeMap<&str, &str>, String> {
     let words: Vec<&str> = line.split_whitespace().collect();
-    if words.len() % 2 != 0 {
+    if !words.len().is_multiple_of(2) {
         return Err(format!("`{line}` is not `name value` pairs"));
     }
     Ok(words.chunks(2).map(|w| (w[0], w[1])).collect())
