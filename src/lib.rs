@@ -10,6 +10,7 @@
 //!   shared by the stages and the node runtime without tying the stages to it.
 
 pub mod bag;
+pub mod calibrate;
 pub mod camera;
 pub mod cloud;
 pub mod filter;

@@ -4,6 +4,7 @@
 //!
 //! | stage (`chain` name) | module | PCL counterpart, semantics matched |
 //! |---|---|---|
+//! | `range_correction` | [`range_correction`] | none (the cattle paper's ToF fitting function, fitted by `calibrate`) |
 //! | `crop` | [`mod@crop`] | `pcl::CropBox` / `PassThrough` (limits inclusive) |
 //! | `statistical_outlier` | [`statistical`] | `pcl::StatisticalOutlierRemoval`, the same points kept |
 //! | `radius_outlier` | [`radius`] | `pcl::RadiusOutlierRemoval`, the same points kept |
@@ -22,6 +23,7 @@ pub mod crop;
 pub mod grid_knn;
 pub mod octree;
 pub mod radius;
+pub mod range_correction;
 pub mod statistical;
 pub mod voxel;
 
@@ -34,6 +36,7 @@ pub use crop::{crop, CropParams, FieldRange};
 pub use grid_knn::{grid_knn_denoise, GridKnnParams};
 pub use octree::{octree_reduction, OctreeParams};
 pub use radius::{radius_outlier, RadiusParams};
+pub use range_correction::RangeCorrection;
 pub use statistical::{statistical_outlier, StatisticalParams};
 use thiserror::Error;
 pub use voxel::{voxel_grid, VoxelParams};
@@ -62,6 +65,7 @@ pub enum FilterError {
 /// One step of the chain.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Stage {
+    RangeCorrection(RangeCorrection),
     Crop(CropParams),
     StatisticalOutlier(StatisticalParams),
     RadiusOutlier(RadiusParams),
@@ -73,6 +77,7 @@ pub enum Stage {
 impl Stage {
     /// The names `chain` accepts.
     pub const NAMES: &'static [&'static str] = &[
+        "range_correction",
         "crop",
         "statistical_outlier",
         "radius_outlier",
@@ -83,6 +88,7 @@ impl Stage {
 
     pub fn name(&self) -> &'static str {
         match self {
+            Stage::RangeCorrection(_) => "range_correction",
             Stage::Crop(_) => "crop",
             Stage::StatisticalOutlier(_) => "statistical_outlier",
             Stage::RadiusOutlier(_) => "radius_outlier",
@@ -94,6 +100,7 @@ impl Stage {
 
     pub fn apply(&self, cloud: &Cloud) -> Result<Cloud, FilterError> {
         Ok(match self {
+            Stage::RangeCorrection(c) => c.apply(cloud),
             Stage::Crop(p) => crop(cloud, p)?,
             Stage::StatisticalOutlier(p) => statistical_outlier(cloud, p),
             Stage::RadiusOutlier(p) => radius_outlier(cloud, p),
@@ -139,6 +146,7 @@ impl Chain {
         let mut stages = Vec::new();
         for name in p.strings("chain")? {
             stages.push(match name.as_str() {
+                "range_correction" => Stage::RangeCorrection(range_correction::from_params(p)?),
                 "crop" => Stage::Crop(crop_params(p)?),
                 "statistical_outlier" => Stage::StatisticalOutlier(StatisticalParams {
                     mean_k: positive_usize(p, "statistical_outlier.mean_k")?,
@@ -324,9 +332,19 @@ pub fn param_specs() -> Vec<ParamSpec> {
                 .map(String::from)
                 .to_vec(),
         ),
-        "filters to apply, in order: crop, statistical_outlier, radius_outlier, voxel_grid, \
+        "filters to apply, in order: range_correction, crop, statistical_outlier, radius_outlier, voxel_grid, \
          octree_reduction, grid_knn_denoise (default: the cattle paper's filter fusion)",
     )];
+    specs.push(ParamSpec::new(
+        "range_correction.file",
+        ParamValue::String(String::new()),
+        "range correction file written by calibrate (r_true = f(r) along each ray); empty: use range_correction.coefficients",
+    ));
+    specs.push(ParamSpec::new(
+        "range_correction.coefficients",
+        ParamValue::DoubleArray(vec![0.0, 1.0]),
+        "c0, c1, ... of f(r) = c0 + c1 r + c2 r^2 + ..., m (used when range_correction.file is empty)",
+    ));
     for (i, axis) in ["x", "y", "z"].iter().enumerate() {
         specs.push(dbl(
             &format!("crop.min_{axis}"),
@@ -582,6 +600,20 @@ mod tests {
                 "crop.field_min",
             ),
             (&[("crop.field", "z")], "crop.field"),
+            (
+                &[
+                    ("chain", "[range_correction]"),
+                    ("range_correction.coefficients", "[0.0, -1.15]"),
+                ],
+                "range_correction.coefficients",
+            ),
+            (
+                &[
+                    ("chain", "[range_correction]"),
+                    ("range_correction.file", "no_such_range_correction.yaml"),
+                ],
+                "no_such_range_correction.yaml",
+            ),
         ];
         for (overrides, named) in cases {
             let e = chain(overrides).expect_err("invalid");
@@ -649,6 +681,30 @@ mod tests {
             (out.len(), out.height(), out.is_organized()),
             (97, 1, false)
         );
+    }
+
+    #[test]
+    fn range_correction_runs_first_in_the_optical_frame() {
+        // 13 % short: a point truly at z = 1.6 m is reported at 1.392 m, outside the
+        // crop (1.5 < z < 3.0) until the correction restores it.
+        let cloud = Cloud::new(vec![[0.0, 0.0, 1.6 * 0.87]]);
+        let plain = chain(&[("chain", "[crop]")]).expect("valid");
+        assert!(plain.apply(&cloud).expect("runs").is_empty());
+        let c = chain(&[
+            ("chain", "[range_correction, crop]"),
+            (
+                "range_correction.coefficients",
+                &format!("[0.0, {}]", 1.0 / 0.87),
+            ),
+        ])
+        .expect("valid");
+        let Stage::RangeCorrection(rc) = &c.stages[0] else {
+            panic!("range_correction first");
+        };
+        assert_eq!(rc.coefficients(), &[0.0, 1.0 / 0.87]);
+        let out = c.apply(&cloud).expect("runs");
+        assert_eq!(out.len(), 1);
+        assert!((out.points()[0][2] - 1.6).abs() < 1e-6);
     }
 
     #[test]
