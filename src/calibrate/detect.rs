@@ -35,7 +35,7 @@ use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 ///
 /// | field | default | raise it when | lower it when |
 /// |---|---|---|---|
-/// | `footprint` | 0.95 | (at most 1) | the description is imprecise |
+/// | `footprint` | 0.95 | the description is exact (1: the whole visible target) | the description is imprecise |
 /// | `max_range_error` | 0.3 | the bias may exceed 30 % | a wall stands close behind |
 /// | `threshold_m` | 0.02 | the sensor is noisier (about 3 sigma) | |
 /// | `iterations` | 500 | | time matters |

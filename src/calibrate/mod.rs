@@ -561,6 +561,40 @@ mod tests {
     }
 
     #[test]
+    fn declared_defaults_are_the_defaults_and_bad_values_are_named() {
+        use crate::params::ParamOverride;
+        let resolve = |o: &[(&str, &str)]| {
+            let o: Vec<ParamOverride> = o
+                .iter()
+                .map(|(n, v)| ParamOverride {
+                    node: None,
+                    name: n.to_string(),
+                    value: ParamValue::parse(v).expect("parses"),
+                })
+                .collect();
+            let p = Params::resolve(&param_specs(), "/barn/calibrate", "calibrate", &[], &o)
+                .expect("types fit");
+            CalibrateParams::from_params(&p)
+        };
+        assert_eq!(resolve(&[]), Ok(CalibrateParams::default()));
+        let p = resolve(&[("degree", "2"), ("fit_radius", "false")]).expect("valid");
+        assert_eq!((p.degree, p.detect.fit_radius), (2, false));
+        for (name, value) in [
+            ("degree", "0"),
+            ("degree", "4"),
+            ("footprint", "1.5"),
+            ("max_range_error", "0"),
+            ("ransac.threshold", "-0.01"),
+            ("ransac.iterations", "0"),
+            ("min_targets", "0"),
+            ("normal_tolerance_deg", "95.0"),
+        ] {
+            let e = resolve(&[(name, value)]).expect_err(name);
+            assert!(e.to_string().contains(&format!("'{name}'")), "{name}: {e}");
+        }
+    }
+
+    #[test]
     fn yaml_strings_are_quoted() {
         assert_eq!(yaml_string("a \"b\"\\"), "\"a \\\"b\\\"\\\\\"");
     }
