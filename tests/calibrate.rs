@@ -365,3 +365,25 @@ fn calibrate_tool_errors_are_clear() {
     assert!(err.contains("--input BAG --output"), "{err}");
     assert!(!out.exists(), "nothing written on an error");
 }
+
+#[test]
+fn the_papers_whole_bias_range_is_corrected() {
+    // The cattle paper's raw ranges were 10-17 % short.
+    for scale in [0.83, 0.90] {
+        let frames = frames(&sim(true, scale, 12), 2);
+        let cal = calibrate(&frames, &targets(), &CalibrateParams::default()).expect("fits");
+        assert_eq!(cal.targets.iter().filter(|t| t.found()).count(), 6);
+        let worst = cal
+            .targets
+            .iter()
+            .filter(|t| t.found())
+            .map(|t| t.residual_percent(&cal.correction).abs())
+            .fold(0.0, f64::max);
+        println!(
+            "range_scale {scale}: {}, worst target {worst:.4} %",
+            cal.correction.polynomial_text()
+        );
+        assert!(worst < 0.2, "scale {scale}: {worst} %");
+        assert!((cal.correction.coefficients()[1] * scale - 1.0).abs() < 0.003);
+    }
+}
