@@ -133,7 +133,11 @@ fn main() -> ExitCode {
     let setup = match Setup::resolve(info(), argv, std::env::var("ROS_DOMAIN_ID").ok()) {
         Ok(s) => s,
         Err(StartError::Help(text)) => {
-            print!("{text}");
+            // The runtime's usage lines are a node's; calibrate only works on a bag.
+            let rest = text.find("ROS arguments:").map_or("", |i| &text[i..]);
+            print!(
+                "calibrate: fits the range correction r_true = f(r_measured) from calibration targets at known places\n\nUsage:\n  calibrate --input BAG --output range_correction.yaml [--ros-args -p targets_file:=T.yaml ...]\n\n{rest}"
+            );
             return ExitCode::SUCCESS;
         }
         Err(e @ (StartError::Usage(_) | StartError::Args(_))) => {
