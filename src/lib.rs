@@ -11,6 +11,7 @@
 
 pub mod accuracy;
 pub mod bag;
+pub mod calibrate;
 pub mod camera;
 pub mod cloud;
 pub mod filter;
