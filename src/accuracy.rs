@@ -19,6 +19,7 @@
 //! lamb to ram), individual variation, head pitch, leg spread, place and heading, and
 //! the camera noise.
 
+use crate::calibrate::{calibrate, CalibrateParams, Targets};
 use crate::camera::barn::{add_animal, AnimalDims, Placement};
 use crate::camera::model::{CameraModel, Pose};
 use crate::camera::render::Renderer;
@@ -27,10 +28,11 @@ use crate::camera::scene::{Label, Scene};
 use crate::camera::sensor::SensorModel;
 use crate::camera::shapes::Shape;
 use crate::camera::shapes::Vec3;
+use crate::camera::sim::{SimConfig, Simulator};
 use crate::camera::truth;
 use crate::camera::truth::Truth;
 use crate::cloud::Cloud;
-use crate::filter::{Chain, CropParams, Stage, StatisticalParams, VoxelParams};
+use crate::filter::{Chain, CropParams, RangeCorrection, Stage, StatisticalParams, VoxelParams};
 use crate::measure::{measure, MeasureParams, Measurement};
 use crate::segment::{clusters_cloud, segment, AxisConstraint, SegmentParams};
 use crate::species::Species;
@@ -168,15 +170,62 @@ fn to_barn(cloud: &Cloud, pose: &Pose) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// The camera's systematic range error and the correction put in front of the filter
+/// chain (the cattle paper's ToF calibration).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RangeSetup {
+    /// `sensor.range_scale` of every camera (1: no bias; the paper's ToF: 0.83 to 0.90).
+    pub range_scale: Option<f64>,
+    /// A fitted correction, applied first in each camera's chain.
+    pub correction: Option<RangeCorrection>,
+}
+
+/// Fits the range correction of a camera with `range_scale`, as `calibrate` does: two
+/// frames of the simulator's calibration layout seen from the default camera pose,
+/// the targets described by `targets` (the text of
+/// `launch_configs/calibration_targets.yaml`).
+pub fn fit_correction(range_scale: f64, targets: &str) -> Result<RangeCorrection, String> {
+    let targets = Targets::parse(targets)?;
+    let mut config = SimConfig::new(Species::Cattle);
+    config.calibration = true;
+    config.sensor.range_scale = range_scale;
+    config.seed = 0x00ca_1b;
+    let sim = Simulator::new(config);
+    let frames: Vec<Cloud> = (0..2)
+        .map(|i| {
+            sim.frame(i)
+                .into_cloud()
+                .map(|c| c.with_header("camera_optical_frame", i as i64))
+                .map_err(|e| e.to_string())
+        })
+        .collect::<Result<_, _>>()?;
+    calibrate(&frames, &targets, &CalibrateParams::default())
+        .map(|c| c.correction)
+        .map_err(|e| e.to_string())
+}
+
 /// Renders, filters, segments and measures one case; the truth is the simulator's.
 pub fn run(case: &Case, mode: Mode, params: &MeasureParams) -> Result<Outcome, String> {
+    run_with(case, mode, params, &RangeSetup::default())
+}
+
+/// [`run`] with a biased camera and, optionally, its correction.
+pub fn run_with(
+    case: &Case,
+    mode: Mode,
+    params: &MeasureParams,
+    range: &RangeSetup,
+) -> Result<Outcome, String> {
     let poses = cameras(mode, case.dims.withers_height);
     let mut scene = Scene::new();
     scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
     let body = add_animal(&mut scene, case.species, &case.dims, &case.placement);
     let truth = truth::measure(&scene, &body).map_err(|e| e.to_string())?;
     let renderer = Renderer::new(CameraModel::o3d303());
-    let sensor = SensorModel::default();
+    let mut sensor = SensorModel::default();
+    if let Some(scale) = range.range_scale {
+        sensor.range_scale = scale;
+    }
     let mut merged: Vec<[f32; 3]> = Vec::new();
     let mut single: Option<Cloud> = None;
     for (k, pose) in poses.iter().enumerate() {
@@ -184,9 +233,13 @@ pub fn run(case: &Case, mode: Mode, params: &MeasureParams) -> Result<Outcome, S
             .render(&scene, pose, &sensor, mix(case.noise_seed, k as u64))
             .into_cloud()
             .map_err(|e| e.to_string())?;
-        let range =
+        let max_range =
             (pose.position.y.abs().max(pose.position.z) + 0.6 * case.dims.withers_height) as f32;
-        let filtered = chain(range).apply(&raw).map_err(|e| e.to_string())?;
+        let mut stages = chain(max_range);
+        if let Some(c) = &range.correction {
+            stages.stages.insert(0, Stage::RangeCorrection(c.clone()));
+        }
+        let filtered = stages.apply(&raw).map_err(|e| e.to_string())?;
         match mode {
             Mode::Frame => single = Some(filtered),
             Mode::Rig => merged.extend(to_barn(&filtered, pose)),

@@ -7,7 +7,7 @@
 //! and prints, per dimension, the mean and maximum relative error against the truth, the
 //! bias, how many animals it was not measured on, and the measurement time per animal.
 
-use livestock_perception::accuracy::{self, stats, Mode, Outcome};
+use livestock_perception::accuracy::{self, stats, Mode, Outcome, RangeSetup};
 use livestock_perception::measure::{param_specs, MeasureParams};
 use livestock_perception::node::args;
 use livestock_perception::params::Params;
@@ -20,10 +20,12 @@ struct Options {
     seed: u64,
     mode: Mode,
     verbose: bool,
+    range: RangeSetup,
+    calibrate: bool,
     params: MeasureParams,
 }
 
-const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]";
+const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
 
 fn options() -> Result<Options, String> {
     let cl = args::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
@@ -33,6 +35,8 @@ fn options() -> Result<Options, String> {
         seed: 1,
         mode: Mode::Rig,
         verbose: false,
+        range: RangeSetup::default(),
+        calibrate: false,
         params: MeasureParams::default(),
     };
     let mut it = cl.args.into_iter();
@@ -48,6 +52,16 @@ fn options() -> Result<Options, String> {
             "--seed" => o.seed = number(value("a seed")?)?,
             "--mode" => o.mode = value("frame or rig")?.parse()?,
             "--verbose" | "-v" => o.verbose = true,
+            "--range-scale" => {
+                let v = value("a factor")?;
+                let f: f64 = v
+                    .parse()
+                    .ok()
+                    .filter(|f: &f64| f.is_finite() && *f > 0.0)
+                    .ok_or(format!("--range-scale: '{v}' is not a positive number"))?;
+                o.range.range_scale = Some(f);
+            }
+            "--calibrate" => o.calibrate = true,
             "-h" | "--help" => return Err(USAGE.into()),
             other => return Err(format!("unknown argument '{other}'\n{USAGE}")),
         }
@@ -71,11 +85,27 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let mut o = o;
+    if o.calibrate {
+        let scale = o.range.range_scale.unwrap_or(1.0);
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("launch_configs/calibration_targets.yaml");
+        let fitted = std::fs::read_to_string(&path)
+            .map_err(|e| format!("{}: {e}", path.display()))
+            .and_then(|text| accuracy::fit_correction(scale, &text));
+        match fitted {
+            Ok(c) => o.range.correction = Some(c),
+            Err(e) => {
+                eprintln!("Error: calibration failed: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
     let mut outcomes: Vec<Outcome> = Vec::new();
     for (species, n) in [(Species::Cattle, o.cattle), (Species::Sheep, o.sheep)] {
         for i in 0..n {
             let case = accuracy::case(species, o.seed, i);
-            match accuracy::run(&case, o.mode, &o.params) {
+            match accuracy::run_with(&case, o.mode, &o.params, &o.range) {
                 Ok(out) => {
                     if o.verbose {
                         print_case(i, &out);
@@ -93,8 +123,13 @@ fn main() -> ExitCode {
         }
     }
     println!(
-        "accuracy: {} cattle + {} sheep, seed {}, mode {}",
-        o.cattle, o.sheep, o.seed, o.mode
+        "accuracy: {} cattle + {} sheep, seed {}, mode {}, range scale {}{}",
+        o.cattle,
+        o.sheep,
+        o.seed,
+        o.mode,
+        o.range.range_scale.unwrap_or(1.0),
+        if o.calibrate { ", calibrated" } else { "" }
     );
     for (title, keep) in [
         ("all", None),
