@@ -193,13 +193,49 @@ fn double_text(d: f64) -> String {
     }
 }
 
-/// A parameter a node declares: its name, its default (which fixes its type) and a line
-/// of documentation.
+/// The values a numeric parameter accepts: an inclusive interval, as rcl_interfaces'
+/// `IntegerRange` and `FloatingPointRange` (with step 0, any value in between) state it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ParamRange {
+    /// `from <= value <= to`, for an integer parameter.
+    Integer { from: i64, to: i64 },
+    /// `from <= value <= to`, for a double parameter (NaN is outside every range).
+    Double { from: f64, to: f64 },
+}
+
+impl ParamRange {
+    /// True when `value` lies in the range (values of other types are not limited).
+    pub fn contains(&self, value: &ParamValue) -> bool {
+        match (self, value) {
+            (ParamRange::Integer { from, to }, ParamValue::Integer(v)) => from <= v && v <= to,
+            (ParamRange::Double { from, to }, ParamValue::Double(v)) => *from <= *v && *v <= *to,
+            _ => true,
+        }
+    }
+}
+
+impl fmt::Display for ParamRange {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ParamRange::Integer { from, to } => write!(f, "[{from}, {to}]"),
+            ParamRange::Double { from, to } => {
+                write!(f, "[{}, {}]", double_text(*from), double_text(*to))
+            }
+        }
+    }
+}
+
+/// A parameter a node declares: its name, its default (which fixes its type), a line
+/// of documentation, and the range of values it accepts where it has one.
+///
+/// The range is the one statement of those limits: [`Params`] refuses a value outside it
+/// at start-up and on `ros2 param set`, and `ros2 param describe` reports it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParamSpec {
     pub name: String,
     pub default: ParamValue,
     pub description: String,
+    pub range: Option<ParamRange>,
 }
 
 impl ParamSpec {
@@ -208,7 +244,20 @@ impl ParamSpec {
             name: name.into(),
             default,
             description: description.into(),
+            range: None,
         }
+    }
+
+    /// This spec limited to `from..=to` (a double parameter).
+    pub fn double_range(mut self, from: f64, to: f64) -> Self {
+        self.range = Some(ParamRange::Double { from, to });
+        self
+    }
+
+    /// This spec limited to `from..=to` (an integer parameter).
+    pub fn integer_range(mut self, from: i64, to: i64) -> Self {
+        self.range = Some(ParamRange::Integer { from, to });
+        self
     }
 }
 
@@ -484,8 +533,27 @@ impl Params {
                 value: text,
                 source_name: "set".into(),
             })?;
+        if let Some(range) = self
+            .specs
+            .iter()
+            .find(|s| s.name == name)
+            .and_then(|s| s.range)
+        {
+            if !range.contains(&coerced) {
+                return Err(ParamError::Invalid {
+                    name: name.into(),
+                    reason: format!("must be in {range}"),
+                    value: coerced.to_string(),
+                });
+            }
+        }
         self.values.insert(name.into(), coerced);
         Ok(())
+    }
+
+    /// The declaration of a parameter.
+    pub fn spec(&self, name: &str) -> Option<&ParamSpec> {
+        self.specs.iter().find(|s| s.name == name)
     }
 
     pub fn node(&self) -> &str {
@@ -693,6 +761,41 @@ filter:
             err.to_string(),
             "parameter 'mean_k' has type integer, got double 2.5 (from -p)"
         );
+    }
+
+    #[test]
+    fn ranges_refuse_values_outside() {
+        let specs = vec![
+            ParamSpec::new("p", ParamValue::Double(0.5), "").double_range(0.0, 1.0),
+            ParamSpec::new("k", ParamValue::Integer(3), "").integer_range(1, 10),
+        ];
+        let ok = |name: &str, v: ParamValue| {
+            let mut p = Params::resolve(&specs, "/n", "n", &[], &[]).expect("defaults");
+            p.set(name, v)
+        };
+        assert!(ok("p", ParamValue::Double(0.0)).is_ok());
+        assert!(ok("p", ParamValue::Double(1.0)).is_ok());
+        assert!(ok("p", ParamValue::Integer(1)).is_ok());
+        assert!(ok("k", ParamValue::Integer(10)).is_ok());
+        assert_eq!(
+            ok("p", ParamValue::Double(1.5))
+                .expect_err("outside")
+                .to_string(),
+            "parameter 'p' must be in [0.0, 1.0], got 1.5"
+        );
+        assert!(ok("p", ParamValue::Double(f64::NAN)).is_err());
+        assert_eq!(
+            ok("k", ParamValue::Integer(0))
+                .expect_err("outside")
+                .to_string(),
+            "parameter 'k' must be in [1, 10], got 0"
+        );
+        let over = [ParamOverride {
+            node: None,
+            name: "k".into(),
+            value: ParamValue::Integer(11),
+        }];
+        assert!(Params::resolve(&specs, "/n", "n", &[], &over).is_err());
     }
 
     #[test]

@@ -20,7 +20,7 @@ use ros2_client::{
 };
 use serde::de::DeserializeOwned;
 use serde::ser::{Serialize, SerializeTuple, Serializer};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -494,6 +494,83 @@ fn rebuild_on_change<T>(dds: &DdsNode, build: Build<T>, worker: &mut T, setup: &
     }
 }
 
+// ---------------------------------------------------------------------------------------
+// Waiting for readers before the first message (the `wait_for_readers` parameter)
+
+/// How often the matched-reader count is looked at while waiting.
+const READER_POLL: Duration = Duration::from_millis(20);
+
+/// How long a processor holds its first frames when its output has no reader yet.
+const HOLD: Duration = Duration::from_secs(1);
+
+/// Most frames a processor holds meanwhile (the oldest are dropped beyond).
+const MAX_HELD: usize = 256;
+
+/// True when the node's first output port has a matched reader (or the node has none).
+fn first_output_matched(
+    dds: &DdsNode,
+    pubs: &BTreeMap<&'static str, RawPublisher>,
+    setup: &Setup,
+) -> bool {
+    setup
+        .info
+        .outputs
+        .first()
+        .and_then(|port| pubs.get(port.key))
+        .is_none_or(|p| p.reader_count(dds) > 0)
+}
+
+/// How a wait for readers ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ReaderWait {
+    Matched,
+    TimedOut,
+    ShutDown,
+}
+
+/// Waits until the node's first output port has a matched reader, up to `limit`, and
+/// logs how it ended.
+fn wait_for_reader(
+    dds: &DdsNode,
+    pubs: &BTreeMap<&'static str, RawPublisher>,
+    setup: &Setup,
+    limit: Duration,
+    shutdown: &Shutdown,
+) -> ReaderWait {
+    let Some(publisher) = setup
+        .info
+        .outputs
+        .first()
+        .and_then(|port| pubs.get(port.key))
+    else {
+        return ReaderWait::Matched;
+    };
+    let started = Instant::now();
+    loop {
+        if publisher.reader_count(dds) > 0 {
+            setup.log.info(format!(
+                "reader on {} matched after {} ms",
+                publisher.topic(),
+                started.elapsed().as_millis()
+            ));
+            return ReaderWait::Matched;
+        }
+        let waited = started.elapsed();
+        if waited >= limit {
+            setup.log.info(format!(
+                "no reader on {} after {:.1} s ({}): going on",
+                publisher.topic(),
+                waited.as_secs_f64(),
+                super::WAIT_FOR_READERS
+            ));
+            return ReaderWait::TimedOut;
+        }
+        if shutdown.wait(READER_POLL.min(limit - waited)) {
+            return ReaderWait::ShutDown;
+        }
+    }
+}
+
 /// Serves a processor on DDS until Ctrl-C or SIGTERM.
 pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()> {
     let shutdown = Shutdown::global();
@@ -506,6 +583,13 @@ pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()>
         .first()
         .ok_or_else(|| anyhow!("{} has no input", setup.name))?;
     let topic = setup.topic(port.key).unwrap_or(port.topic).to_string();
+    // Subscribe once our own output has a reader (or half the wait has passed), so the
+    // node upstream, waiting for us, starts when the whole chain listens.
+    if let Some(limit) = setup.wait_for_readers() {
+        if wait_for_reader(&dds, &pubs, setup, limit / 2, &shutdown) == ReaderWait::ShutDown {
+            return Ok(());
+        }
+    }
     let mut sub = dds.subscription::<PointCloud2>(&topic, port.type_name, &port.qos)?;
     let mut waiter = Waiter::new(&mut sub)?;
     setup.log.info(format!(
@@ -517,21 +601,56 @@ pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()>
     let mut out = Outbox::default();
     let mut frames = 0u64;
     let mut stats = Stats::new();
+    // The first frames that find no reader on our output are held a moment, in case the
+    // node downstream subscribes just after us (it too waited for its readers).
+    let mut pending: VecDeque<PointCloud2> = VecDeque::new();
+    let mut first = setup.wait_for_readers().is_some();
+    let mut hold: Option<Instant> = None;
     while !shutdown.is_stopped() {
-        waiter.wait(Duration::from_millis(100));
+        waiter.wait(if hold.is_some() {
+            READER_POLL
+        } else {
+            Duration::from_millis(100)
+        });
         stats.report(&setup.log);
         rebuild_on_change(&dds, build, &mut worker, setup);
         loop {
-            let msg = match sub.take() {
-                Ok(Some((msg, _info))) => msg,
+            match sub.take() {
+                Ok(Some((msg, _info))) => pending.push_back(msg),
                 Ok(None) => break,
-                Err(e) => {
-                    setup
-                        .log
-                        .warn(format!("dropped a sample on {topic}: {e:?}"));
-                    continue;
+                Err(e) => setup
+                    .log
+                    .warn(format!("dropped a sample on {topic}: {e:?}")),
+            }
+            if pending.len() > MAX_HELD {
+                pending.pop_front();
+                frames += 1;
+                stats.dropped += 1;
+                setup
+                    .log
+                    .warn(format!("frame {frames} dropped: more than {MAX_HELD} held"));
+            }
+        }
+        if first && !pending.is_empty() {
+            first = false;
+            if let Some(limit) = setup.wait_for_readers() {
+                if !first_output_matched(&dds, &pubs, setup) {
+                    hold = Some(Instant::now() + HOLD.min(limit / 2));
                 }
-            };
+            }
+        }
+        if let Some(until) = hold {
+            if first_output_matched(&dds, &pubs, setup) {
+                setup.log.info(format!(
+                    "reader on the output matched: {} held frame(s) go on",
+                    pending.len()
+                ));
+            } else if Instant::now() < until {
+                continue;
+            }
+            hold = None;
+        }
+        while let Some(msg) = pending.pop_front() {
             frames += 1;
             let cloud = match Cloud::try_from(&msg) {
                 Ok(c) => c,
@@ -575,6 +694,11 @@ pub fn run_source<S: Source>(setup: &Setup, build: Build<S>) -> Result<()> {
         setup.domain_id,
         published(&pubs)
     ));
+    if let Some(limit) = setup.wait_for_readers() {
+        if wait_for_reader(&dds, &pubs, setup, limit, &shutdown) == ReaderWait::ShutDown {
+            return Ok(());
+        }
+    }
     let mut out = Outbox::default();
     let mut next = Instant::now();
     let mut frames = 0u64;

@@ -37,6 +37,36 @@ use thiserror::Error;
 /// are the documented `/barn/...` ones.
 pub const DEFAULT_NAMESPACE: &str = "/barn";
 
+/// The runtime's own parameter of every node that publishes: before its first message a
+/// node waits up to this many seconds for a matched reader on its first output port (0:
+/// do not wait). A processor subscribes to its input only after that wait (bounded by half
+/// this time), so a chain started at once fills from its far end: the camera publishes
+/// when the filter listens, and the filter listens when the segmenter does. A finite run
+/// (`frames:=N`) thus delivers all N frames to readers that started with it.
+pub const WAIT_FOR_READERS: &str = "wait_for_readers";
+
+/// Default of [`WAIT_FOR_READERS`], seconds.
+pub const DEFAULT_WAIT_FOR_READERS_S: f64 = 5.0;
+
+/// Longest accepted [`WAIT_FOR_READERS`], seconds.
+pub const MAX_WAIT_FOR_READERS_S: f64 = 3600.0;
+
+/// `info` with the runtime's parameters added ([`WAIT_FOR_READERS`] for a node with an
+/// output port), unless the node declares them itself.
+pub fn with_runtime_params(mut info: NodeInfo) -> NodeInfo {
+    if !info.outputs.is_empty() && !info.params.iter().any(|p| p.name == WAIT_FOR_READERS) {
+        info.params.push(
+            ParamSpec::new(
+                WAIT_FOR_READERS,
+                params::ParamValue::Double(DEFAULT_WAIT_FOR_READERS_S),
+                "before the first message, wait up to this long for a reader on the first output, s (0: do not wait)",
+            )
+            .double_range(0.0, MAX_WAIT_FOR_READERS_S),
+        );
+    }
+    info
+}
+
 /// QoS presets (see the README's "QoS" table).
 pub mod qos {
     use crate::bag::{Durability, History, Qos, Reliability};
@@ -148,6 +178,7 @@ impl Setup {
         argv: Vec<String>,
         domain_id_env: Option<String>,
     ) -> Result<Setup, StartError> {
+        let info = with_runtime_params(info);
         let CommandLine { ros, args } = args::parse(argv)?;
         let mut input = None;
         let mut output = None;
@@ -203,6 +234,7 @@ impl Setup {
         mode: Mode,
         domain_id_env: Option<String>,
     ) -> Result<Setup, StartError> {
+        let info = with_runtime_params(info);
         let name = ros
             .node_name
             .clone()
@@ -262,6 +294,15 @@ impl Setup {
     /// The resolved topic of a port.
     pub fn topic(&self, key: &str) -> Option<&str> {
         self.topics.get(key).map(String::as_str)
+    }
+
+    /// How long to wait for a reader before the first message ([`WAIT_FOR_READERS`]);
+    /// `None` when the node does not wait.
+    pub fn wait_for_readers(&self) -> Option<Duration> {
+        match self.params.f64(WAIT_FOR_READERS) {
+            Ok(s) if s > 0.0 && s.is_finite() => Some(Duration::from_secs_f64(s)),
+            _ => None,
+        }
     }
 
     fn port(&self, key: &str) -> Option<&Port> {
