@@ -261,6 +261,27 @@ impl ParamSpec {
     }
 }
 
+/// `specs` with the ranges of `ranges` set, by parameter name (a name not among `specs`
+/// is left out; the stages' tests check every name is declared).
+pub fn with_ranges(mut specs: Vec<ParamSpec>, ranges: &[(&str, ParamRange)]) -> Vec<ParamSpec> {
+    for (name, range) in ranges {
+        if let Some(spec) = specs.iter_mut().find(|s| s.name == *name) {
+            spec.range = Some(*range);
+        }
+    }
+    specs
+}
+
+/// An integer range, for [`with_ranges`] tables.
+pub const fn int_range(from: i64, to: i64) -> ParamRange {
+    ParamRange::Integer { from, to }
+}
+
+/// A double range, for [`with_ranges`] tables.
+pub const fn double_range(from: f64, to: f64) -> ParamRange {
+    ParamRange::Double { from, to }
+}
+
 /// Why parameters could not be resolved.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum ParamError {
@@ -533,21 +554,25 @@ impl Params {
                 value: text,
                 source_name: "set".into(),
             })?;
-        if let Some(range) = self
-            .specs
-            .iter()
-            .find(|s| s.name == name)
-            .and_then(|s| s.range)
-        {
-            if !range.contains(&coerced) {
+        self.values.insert(name.into(), coerced);
+        Ok(())
+    }
+
+    /// Checks every value against its declared range (the node runtime does, at start-up
+    /// and on each `ros2 param set`); the error names the first parameter outside.
+    pub fn check_ranges(&self) -> Result<(), ParamError> {
+        for spec in &self.specs {
+            let (Some(range), Some(value)) = (spec.range, self.values.get(&spec.name)) else {
+                continue;
+            };
+            if !range.contains(value) {
                 return Err(ParamError::Invalid {
-                    name: name.into(),
+                    name: spec.name.clone(),
                     reason: format!("must be in {range}"),
-                    value: coerced.to_string(),
+                    value: value.to_string(),
                 });
             }
         }
-        self.values.insert(name.into(), coerced);
         Ok(())
     }
 
@@ -771,7 +796,8 @@ filter:
         ];
         let ok = |name: &str, v: ParamValue| {
             let mut p = Params::resolve(&specs, "/n", "n", &[], &[]).expect("defaults");
-            p.set(name, v)
+            p.set(name, v)?;
+            p.check_ranges()
         };
         assert!(ok("p", ParamValue::Double(0.0)).is_ok());
         assert!(ok("p", ParamValue::Double(1.0)).is_ok());
@@ -795,7 +821,8 @@ filter:
             name: "k".into(),
             value: ParamValue::Integer(11),
         }];
-        assert!(Params::resolve(&specs, "/n", "n", &[], &over).is_err());
+        let p = Params::resolve(&specs, "/n", "n", &[], &over).expect("types fit");
+        assert!(p.check_ranges().is_err());
     }
 
     #[test]

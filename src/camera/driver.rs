@@ -19,7 +19,9 @@ use crate::cloud::Cloud;
 use crate::io;
 use crate::msg::{BodySize, PointCloud2, RosMessage};
 use crate::node::{args, qos, NodeInfo, Outbox, Port, Source};
-use crate::params::{ParamError, ParamSpec, ParamValue, Params};
+use crate::params::{
+    double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
+};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -49,7 +51,7 @@ pub fn info() -> NodeInfo {
     NodeInfo {
         name: "camera_driver",
         summary: "depth camera: simulated ToF frames of a barn with an animal, or cloud files replayed",
-        params: vec![
+        params: with_ranges(vec![
             p("source", V::String("sim".into()), "sim (render the barn scene) or files (replay files.paths)"),
             p("species", V::String("cattle".into()), "animal in the simulated scene: cattle or sheep"),
             p("seed", V::Integer(0), "seed of the simulated noise (same seed, same frames)"),
@@ -87,7 +89,7 @@ pub fn info() -> NodeInfo {
             p("sensor.min_range", V::Double(sensor.min_range), "nearest range with a return, m"),
             p("sensor.max_range", V::Double(sensor.max_range), "farthest range with a return, m"),
             p("sensor.range_scale", V::Double(sensor.range_scale), "multiplies every true range (ToF bias; 1 = none)"),
-        ],
+        ], &RANGES),
         inputs: vec![],
         outputs: vec![
             Port {
@@ -107,6 +109,22 @@ pub fn info() -> NodeInfo {
         ],
     }
 }
+
+/// The limits of the driver's numeric parameters (ranges `ros2 param describe` shows).
+pub const RANGES: [(&str, ParamRange); 12] = [
+    ("rate_hz", double_range(0.01, 1000.0)),
+    ("frames", int_range(0, i64::MAX)),
+    ("width", int_range(1, MAX_IMAGE_SIDE)),
+    ("height", int_range(1, MAX_IMAGE_SIDE)),
+    ("fov_h_deg", double_range(1.0, 179.0)),
+    ("fov_v_deg", double_range(1.0, 179.0)),
+    ("noise.dropout", double_range(0.0, 1.0)),
+    ("noise.flying_pixels", double_range(0.0, 1.0)),
+    ("noise.outliers", double_range(0.0, 1.0)),
+    ("animal.variation", double_range(0.0, 0.5)),
+    ("animal.head_pitch_deg", double_range(-80.0, 80.0)),
+    ("animal.scale", double_range(0.1, 10.0)),
+];
 
 /// True when the command line (without the program name) runs the node offline
 /// (`--output`), as the runtime reads it.

@@ -29,7 +29,9 @@ mod grid;
 mod sort;
 
 use crate::cloud::Cloud;
-use crate::params::{ParamError, ParamSpec, ParamValue, Params};
+use crate::params::{
+    double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
+};
 pub use crop::{crop, CropParams, FieldRange};
 pub use grid_knn::{grid_knn_denoise, GridKnnParams};
 pub use octree::{octree_reduction, OctreeParams};
@@ -425,8 +427,17 @@ pub fn param_specs() -> Vec<ParamSpec> {
         g.stddev_mul,
         "for the automatic D",
     ));
-    specs
+    with_ranges(specs, &RANGES)
 }
+
+/// The limits of the filter's numeric parameters (ranges `ros2 param describe` shows).
+pub const RANGES: [(&str, ParamRange); 5] = [
+    ("statistical_outlier.mean_k", int_range(1, 100_000)),
+    ("radius_outlier.radius", double_range(0.0001, 100.0)),
+    ("voxel_grid.leaf_size", double_range(0.0001, 100.0)),
+    ("octree_reduction.layers", int_range(1, 21)),
+    ("grid_knn_denoise.k", int_range(1, 100_000)),
+];
 
 #[cfg(test)]
 mod tests {

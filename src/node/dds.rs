@@ -151,7 +151,8 @@ impl LogSink for Rosout {
     }
 }
 
-fn to_ros(v: &ParamValue) -> RosValue {
+/// A parameter value as ros2-client's.
+pub fn to_ros(v: &ParamValue) -> RosValue {
     match v {
         ParamValue::Bool(b) => RosValue::Boolean(*b),
         ParamValue::Integer(i) => RosValue::Integer(*i),
@@ -164,7 +165,8 @@ fn to_ros(v: &ParamValue) -> RosValue {
     }
 }
 
-fn from_ros(v: &RosValue) -> Option<ParamValue> {
+/// A ros2-client parameter value as ours (None for a type we do not declare).
+pub fn from_ros(v: &RosValue) -> Option<ParamValue> {
     Some(match v {
         RosValue::Boolean(b) => ParamValue::Bool(*b),
         RosValue::Integer(i) => ParamValue::Integer(*i),
@@ -190,6 +192,21 @@ pub struct SharedParams {
 }
 
 impl SharedParams {
+    /// The current parameters (None if a thread panicked holding them).
+    pub fn current(&self) -> Option<Params> {
+        self.current.lock().ok().map(|p| p.clone())
+    }
+
+    /// Replaces the parameters (already checked); marks them changed if they differ.
+    pub fn replace(&self, next: Params) {
+        if let Ok(mut cur) = self.current.lock() {
+            if *cur != next {
+                *cur = next;
+                self.changed.store(true, Ordering::Release);
+            }
+        }
+    }
+
     /// The new parameters if they changed since the last call.
     pub fn take_changed(&self) -> Option<Params> {
         if self.changed.swap(false, Ordering::AcqRel) {
@@ -206,12 +223,13 @@ pub struct DdsNode {
     pub context: Context,
     pub params: SharedParams,
     spinner: Option<JoinHandle<()>>,
+    services: Option<super::param_services::ParamServices>,
 }
 
 impl DdsNode {
-    /// Joins the domain, creates the node with its parameters (each `ros2 param set` is
-    /// checked by type and by `validate`, which builds the worker with the new value),
-    /// starts the spinner, and sends log lines to `/rosout`.
+    /// Joins the domain, creates the node, serves its parameters (each `ros2 param set`
+    /// is checked by type, by range and by `validate`, which builds the worker with the
+    /// new value), starts the spinner, and sends log lines to `/rosout`.
     pub fn start(setup: &Setup, validate: Option<Validate>) -> Result<DdsNode> {
         let context = Context::with_options(ContextOptions::new().domain_id(setup.domain_id))
             .map_err(|e| anyhow!("cannot join DDS domain {}: {e:?}", setup.domain_id))?;
@@ -219,57 +237,11 @@ impl DdsNode {
             current: Arc::new(Mutex::new(setup.params.clone())),
             changed: Arc::new(AtomicBool::new(false)),
         };
-        let mut options = NodeOptions::new()
+        // The parameter services are ours (super::param_services): ros2-client's own
+        // answer DescribeParameters without descriptions or ranges.
+        let options = NodeOptions::new()
             .enable_rosout(setup.rosout)
-            .start_parameter_services(true);
-        for (name, value) in setup.params.values() {
-            options = options.declare_parameter(name, to_ros(value));
-        }
-        let check = {
-            let current = shared.current.clone();
-            move |name: &str, value: &RosValue| -> Result<Params, String> {
-                let value = from_ros(value)
-                    .ok_or_else(|| format!("parameter '{name}': unsupported value type"))?;
-                let mut next = current.lock().map_err(|e| e.to_string())?.clone();
-                next.set(name, value).map_err(|e| e.to_string())?;
-                if let Some(validate) = &validate {
-                    validate(&next)?;
-                }
-                Ok(next)
-            }
-        };
-        let check = Arc::new(check);
-        let validator = {
-            let check = check.clone();
-            move |name: &str, value: &RosValue| -> Result<(), String> {
-                if name == "use_sim_time" {
-                    return match value {
-                        RosValue::Boolean(false) => Ok(()),
-                        _ => Err("simulated time is not supported".into()),
-                    };
-                }
-                check(name, value).map(|_| ())
-            }
-        };
-        let set_action = {
-            let current = shared.current.clone();
-            let changed = shared.changed.clone();
-            move |name: &str, value: &RosValue| -> Result<(), String> {
-                if name == "use_sim_time" {
-                    return Ok(());
-                }
-                let next = check(name, value)?;
-                let mut cur = current.lock().map_err(|e| e.to_string())?;
-                if *cur != next {
-                    *cur = next;
-                    changed.store(true, Ordering::Release);
-                }
-                Ok(())
-            }
-        };
-        let options = options
-            .parameter_validator(Box::new(validator))
-            .parameter_set_action(Box::new(set_action));
+            .start_parameter_services(false);
         let node_name = NodeName::new(&setup.namespace, &setup.name)
             .map_err(|e| anyhow!("node name {}: {e:?}", setup.fqn))?;
         let mut node = context
@@ -278,6 +250,13 @@ impl DdsNode {
         if setup.rosout {
             setup.log.set_sink(Arc::new(Rosout(node.logging_handle())));
         }
+        let services = super::param_services::start(
+            &mut node,
+            &setup.fqn,
+            shared.clone(),
+            validate,
+            setup.log.clone(),
+        )?;
         let spinner = node
             .spinner()
             .map_err(|e| anyhow!("cannot start the spinner: {e:?}"))?;
@@ -295,6 +274,7 @@ impl DdsNode {
             context,
             params: shared,
             spinner: Some(handle),
+            services: Some(services),
         })
     }
 
@@ -358,6 +338,7 @@ impl DdsNode {
 
 impl Drop for DdsNode {
     fn drop(&mut self) {
+        self.services.take();
         self.node.stop_spinner();
         if let Some(h) = self.spinner.take() {
             let _ = h.join();

@@ -17,6 +17,8 @@ pub mod bridge;
 pub mod dds;
 pub mod log;
 pub mod offline;
+#[cfg(feature = "dds")]
+pub mod param_services;
 pub use crate::params;
 
 use crate::bag::Qos;
@@ -259,6 +261,7 @@ impl Setup {
             .map(|p| ParamsFile::read(p))
             .collect::<Result<Vec<_>, _>>()?;
         let params = Params::resolve(&info.params, &fqn, &name, &files, &ros.params)?;
+        params.check_ranges()?;
         let mut topics = BTreeMap::new();
         for port in info.inputs.iter().chain(&info.outputs) {
             topics.insert(

@@ -39,7 +39,9 @@ pub mod cluster;
 pub mod ransac;
 
 use crate::cloud::{Cloud, CloudError, Field};
-use crate::params::{ParamError, ParamSpec, ParamValue, Params};
+use crate::params::{
+    double_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
+};
 pub use cluster::{euclidean_clusters, ClusterError, ClusterParams, Clusters};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 pub use ransac::{fit_plane, least_squares_plane, AxisConstraint, PlaneFit, RansacParams, Refit};
@@ -381,7 +383,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
     let dbl = |name: &str, v: f64, doc: &str| ParamSpec::new(name, ParamValue::Double(v), doc);
     let int =
         |name: &str, v: usize, doc: &str| ParamSpec::new(name, ParamValue::Integer(v as i64), doc);
-    vec![
+    let specs = vec![
         dbl(
             "plane.distance_threshold",
             g.distance_threshold_m,
@@ -453,8 +455,17 @@ pub fn param_specs() -> Vec<ParamSpec> {
             ParamValue::String(d.ground_frame_id.clone()),
             "frame_id of the clusters cloud (z up, ground at z = 0, x = camera forward on the ground)",
         ),
-    ]
+    ];
+    with_ranges(specs, &RANGES)
 }
+
+/// The limits of the segmenter's numeric parameters (ranges `ros2 param describe` shows).
+pub const RANGES: [(&str, ParamRange); 4] = [
+    ("plane.distance_threshold", double_range(0.0001, 10.0)),
+    ("plane.eps_angle", double_range(0.01, 90.0)),
+    ("plane.extra_eps_angle", double_range(0.01, 90.0)),
+    ("cluster.tolerance", double_range(0.0001, 10.0)),
+];
 
 #[cfg(test)]
 mod tests {
