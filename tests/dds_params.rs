@@ -2,8 +2,11 @@
 //! get returns the resolved values, set is type-checked and validated by the node, and an
 //! accepted set rebuilds the node's stage.
 
+use ros2_client::parameters::raw::ParameterType;
 use ros2_client::rcl_interfaces::{
-    GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+    DescribeParametersRequest, DescribeParametersResponse, GetParametersRequest,
+    GetParametersResponse, ListParametersRequest, ListParametersResponse, SetParametersRequest,
+    SetParametersResponse,
 };
 use ros2_client::{
     Context, ContextOptions, Name, Node, NodeName, NodeOptions, Parameter, ParameterValue,
@@ -167,4 +170,86 @@ fn parameters_are_served_checked_and_applied() {
     let (ok, reason) = call_set("crop.max_z", ParameterValue::Double(2.2));
     assert!(ok, "{reason}");
     filter.wait_for_line("parameters changed: worker rebuilt");
+}
+
+#[test]
+fn descriptions_ranges_and_names_are_served() {
+    let domain_id = 148 + (std::process::id() % 4) as u16;
+    let filter = Filter::start(&domain_id.to_string());
+    filter.wait_for_line("up on domain");
+    let mut node = client_node(domain_id);
+    let qos = QosProfile::publisher_default();
+    let service = |name: &str| Name::new("/barn/filter", name).expect("service name");
+    let describe = node
+        .create_client::<DescribeParametersRequest, DescribeParametersResponse>(
+            ServiceMapping::Enhanced,
+            &service("describe_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "DescribeParameters"),
+            qos.clone(),
+            qos.clone(),
+        )
+        .expect("describe client");
+    let list = node
+        .create_client::<ListParametersRequest, ListParametersResponse>(
+            ServiceMapping::Enhanced,
+            &service("list_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "ListParameters"),
+            qos.clone(),
+            qos,
+        )
+        .expect("list client");
+    let node = std::sync::Arc::new(node);
+
+    let n = node.clone();
+    let described = bounded(async move {
+        describe.wait_for_service(&n).await;
+        describe
+            .async_call_service(DescribeParametersRequest {
+                names: vec![
+                    "voxel_grid.leaf_size".into(),
+                    "statistical_outlier.mean_k".into(),
+                    "crop.negative".into(),
+                    "no_such_parameter".into(),
+                ],
+            })
+            .await
+    })
+    .expect("describe_parameters answers")
+    .values;
+    assert_eq!(described.len(), 4);
+    let leaf = &described[0];
+    assert_eq!(leaf.name, "voxel_grid.leaf_size");
+    assert_eq!(leaf.r#type, ParameterType::DOUBLE);
+    assert!(
+        leaf.description.starts_with("voxel side"),
+        "{}",
+        leaf.description
+    );
+    assert!(!leaf.read_only);
+    assert_eq!(leaf.floating_point_range.len(), 1);
+    assert_eq!(leaf.floating_point_range[0].from_value, 0.0001);
+    assert!(leaf.integer_range.is_empty());
+    let mean_k = &described[1];
+    assert_eq!(mean_k.r#type, ParameterType::INTEGER);
+    assert_eq!(mean_k.integer_range.len(), 1);
+    assert_eq!(mean_k.integer_range[0].from_value, 1);
+    let negative = &described[2];
+    assert_eq!(negative.r#type, ParameterType::BOOL);
+    assert!(negative.floating_point_range.is_empty() && negative.integer_range.is_empty());
+    assert_eq!(described[3].r#type, ParameterType::NOT_SET);
+
+    let n = node.clone();
+    let listed = bounded(async move {
+        list.wait_for_service(&n).await;
+        list.async_call_service(ListParametersRequest {
+            prefixes: vec!["crop".into()],
+            depth: 0,
+        })
+        .await
+    })
+    .expect("list_parameters answers")
+    .result;
+    assert!(listed.names.contains(&"crop.max_z".to_string()));
+    assert!(listed.names.iter().all(|n| n.starts_with("crop.")));
+    assert_eq!(listed.prefixes, vec!["crop".to_string()]);
 }

@@ -1,7 +1,7 @@
 //! The six rcl_interfaces parameter services of a node (`get_parameters`,
 //! `get_parameter_types`, `set_parameters`, `set_parameters_atomically`,
 //! `list_parameters`, `describe_parameters`), served from the node's declared
-//! [`ParamSpec`]s and current [`Params`] on a thread of their own.
+//! [`ParamSpec`](crate::params::ParamSpec)s and current [`Params`] on a thread of their own.
 //!
 //! ros2-client's built-in services answer DescribeParameters with a fixed "(description
 //! missing, not implemented)" and no ranges; these answer with each parameter's
@@ -17,7 +17,7 @@
 
 use super::dds::{from_ros, to_ros, SharedParams, Validate};
 use super::log::Logger;
-use crate::params::{ParamRange, ParamValue, Params};
+use crate::params::{ParamRange, Params};
 use anyhow::{anyhow, Result};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::parameters::raw;
@@ -384,11 +384,6 @@ pub fn start(
         stop,
         thread: Some(thread),
     })
-}
-
-/// The value a [`ParamValue`] has on the wire, for tests and tools.
-pub fn wire_value(v: &ParamValue) -> raw::ParameterValue {
-    raw::ParameterValue::from(to_ros(v))
 }
 
 #[cfg(test)]
