@@ -20,7 +20,7 @@ use ros2_client::{
 };
 use serde::de::DeserializeOwned;
 use serde::ser::{Serialize, SerializeTuple, Serializer};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -151,7 +151,8 @@ impl LogSink for Rosout {
     }
 }
 
-fn to_ros(v: &ParamValue) -> RosValue {
+/// A parameter value as ros2-client's.
+pub fn to_ros(v: &ParamValue) -> RosValue {
     match v {
         ParamValue::Bool(b) => RosValue::Boolean(*b),
         ParamValue::Integer(i) => RosValue::Integer(*i),
@@ -164,7 +165,8 @@ fn to_ros(v: &ParamValue) -> RosValue {
     }
 }
 
-fn from_ros(v: &RosValue) -> Option<ParamValue> {
+/// A ros2-client parameter value as ours (None for a type we do not declare).
+pub fn from_ros(v: &RosValue) -> Option<ParamValue> {
     Some(match v {
         RosValue::Boolean(b) => ParamValue::Bool(*b),
         RosValue::Integer(i) => ParamValue::Integer(*i),
@@ -190,6 +192,21 @@ pub struct SharedParams {
 }
 
 impl SharedParams {
+    /// The current parameters (None if a thread panicked holding them).
+    pub fn current(&self) -> Option<Params> {
+        self.current.lock().ok().map(|p| p.clone())
+    }
+
+    /// Replaces the parameters (already checked); marks them changed if they differ.
+    pub fn replace(&self, next: Params) {
+        if let Ok(mut cur) = self.current.lock() {
+            if *cur != next {
+                *cur = next;
+                self.changed.store(true, Ordering::Release);
+            }
+        }
+    }
+
     /// The new parameters if they changed since the last call.
     pub fn take_changed(&self) -> Option<Params> {
         if self.changed.swap(false, Ordering::AcqRel) {
@@ -206,12 +223,13 @@ pub struct DdsNode {
     pub context: Context,
     pub params: SharedParams,
     spinner: Option<JoinHandle<()>>,
+    services: Option<super::param_services::ParamServices>,
 }
 
 impl DdsNode {
-    /// Joins the domain, creates the node with its parameters (each `ros2 param set` is
-    /// checked by type and by `validate`, which builds the worker with the new value),
-    /// starts the spinner, and sends log lines to `/rosout`.
+    /// Joins the domain, creates the node, serves its parameters (each `ros2 param set`
+    /// is checked by type, by range and by `validate`, which builds the worker with the
+    /// new value), starts the spinner, and sends log lines to `/rosout`.
     pub fn start(setup: &Setup, validate: Option<Validate>) -> Result<DdsNode> {
         let context = Context::with_options(ContextOptions::new().domain_id(setup.domain_id))
             .map_err(|e| anyhow!("cannot join DDS domain {}: {e:?}", setup.domain_id))?;
@@ -219,57 +237,11 @@ impl DdsNode {
             current: Arc::new(Mutex::new(setup.params.clone())),
             changed: Arc::new(AtomicBool::new(false)),
         };
-        let mut options = NodeOptions::new()
+        // The parameter services are ours (super::param_services): ros2-client's own
+        // answer DescribeParameters without descriptions or ranges.
+        let options = NodeOptions::new()
             .enable_rosout(setup.rosout)
-            .start_parameter_services(true);
-        for (name, value) in setup.params.values() {
-            options = options.declare_parameter(name, to_ros(value));
-        }
-        let check = {
-            let current = shared.current.clone();
-            move |name: &str, value: &RosValue| -> Result<Params, String> {
-                let value = from_ros(value)
-                    .ok_or_else(|| format!("parameter '{name}': unsupported value type"))?;
-                let mut next = current.lock().map_err(|e| e.to_string())?.clone();
-                next.set(name, value).map_err(|e| e.to_string())?;
-                if let Some(validate) = &validate {
-                    validate(&next)?;
-                }
-                Ok(next)
-            }
-        };
-        let check = Arc::new(check);
-        let validator = {
-            let check = check.clone();
-            move |name: &str, value: &RosValue| -> Result<(), String> {
-                if name == "use_sim_time" {
-                    return match value {
-                        RosValue::Boolean(false) => Ok(()),
-                        _ => Err("simulated time is not supported".into()),
-                    };
-                }
-                check(name, value).map(|_| ())
-            }
-        };
-        let set_action = {
-            let current = shared.current.clone();
-            let changed = shared.changed.clone();
-            move |name: &str, value: &RosValue| -> Result<(), String> {
-                if name == "use_sim_time" {
-                    return Ok(());
-                }
-                let next = check(name, value)?;
-                let mut cur = current.lock().map_err(|e| e.to_string())?;
-                if *cur != next {
-                    *cur = next;
-                    changed.store(true, Ordering::Release);
-                }
-                Ok(())
-            }
-        };
-        let options = options
-            .parameter_validator(Box::new(validator))
-            .parameter_set_action(Box::new(set_action));
+            .start_parameter_services(false);
         let node_name = NodeName::new(&setup.namespace, &setup.name)
             .map_err(|e| anyhow!("node name {}: {e:?}", setup.fqn))?;
         let mut node = context
@@ -278,6 +250,13 @@ impl DdsNode {
         if setup.rosout {
             setup.log.set_sink(Arc::new(Rosout(node.logging_handle())));
         }
+        let services = super::param_services::start(
+            &mut node,
+            &setup.fqn,
+            shared.clone(),
+            validate,
+            setup.log.clone(),
+        )?;
         let spinner = node
             .spinner()
             .map_err(|e| anyhow!("cannot start the spinner: {e:?}"))?;
@@ -295,6 +274,7 @@ impl DdsNode {
             context,
             params: shared,
             spinner: Some(handle),
+            services: Some(services),
         })
     }
 
@@ -358,6 +338,7 @@ impl DdsNode {
 
 impl Drop for DdsNode {
     fn drop(&mut self) {
+        self.services.take();
         self.node.stop_spinner();
         if let Some(h) = self.spinner.take() {
             let _ = h.join();
@@ -494,6 +475,83 @@ fn rebuild_on_change<T>(dds: &DdsNode, build: Build<T>, worker: &mut T, setup: &
     }
 }
 
+// ---------------------------------------------------------------------------------------
+// Waiting for readers before the first message (the `wait_for_readers` parameter)
+
+/// How often the matched-reader count is looked at while waiting.
+const READER_POLL: Duration = Duration::from_millis(20);
+
+/// How long a processor holds its first frames when its output has no reader yet.
+const HOLD: Duration = Duration::from_secs(1);
+
+/// Most frames a processor holds meanwhile (the oldest are dropped beyond).
+const MAX_HELD: usize = 256;
+
+/// True when the node's first output port has a matched reader (or the node has none).
+fn first_output_matched(
+    dds: &DdsNode,
+    pubs: &BTreeMap<&'static str, RawPublisher>,
+    setup: &Setup,
+) -> bool {
+    setup
+        .info
+        .outputs
+        .first()
+        .and_then(|port| pubs.get(port.key))
+        .is_none_or(|p| p.reader_count(dds) > 0)
+}
+
+/// How a wait for readers ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ReaderWait {
+    Matched,
+    TimedOut,
+    ShutDown,
+}
+
+/// Waits until the node's first output port has a matched reader, up to `limit`, and
+/// logs how it ended.
+fn wait_for_reader(
+    dds: &DdsNode,
+    pubs: &BTreeMap<&'static str, RawPublisher>,
+    setup: &Setup,
+    limit: Duration,
+    shutdown: &Shutdown,
+) -> ReaderWait {
+    let Some(publisher) = setup
+        .info
+        .outputs
+        .first()
+        .and_then(|port| pubs.get(port.key))
+    else {
+        return ReaderWait::Matched;
+    };
+    let started = Instant::now();
+    loop {
+        if publisher.reader_count(dds) > 0 {
+            setup.log.info(format!(
+                "reader on {} matched after {} ms",
+                publisher.topic(),
+                started.elapsed().as_millis()
+            ));
+            return ReaderWait::Matched;
+        }
+        let waited = started.elapsed();
+        if waited >= limit {
+            setup.log.info(format!(
+                "no reader on {} after {:.1} s ({}): going on",
+                publisher.topic(),
+                waited.as_secs_f64(),
+                super::WAIT_FOR_READERS
+            ));
+            return ReaderWait::TimedOut;
+        }
+        if shutdown.wait(READER_POLL.min(limit - waited)) {
+            return ReaderWait::ShutDown;
+        }
+    }
+}
+
 /// Serves a processor on DDS until Ctrl-C or SIGTERM.
 pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()> {
     let shutdown = Shutdown::global();
@@ -506,6 +564,13 @@ pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()>
         .first()
         .ok_or_else(|| anyhow!("{} has no input", setup.name))?;
     let topic = setup.topic(port.key).unwrap_or(port.topic).to_string();
+    // Subscribe once our own output has a reader (or half the wait has passed), so the
+    // node upstream, waiting for us, starts when the whole chain listens.
+    if let Some(limit) = setup.wait_for_readers() {
+        if wait_for_reader(&dds, &pubs, setup, limit / 2, &shutdown) == ReaderWait::ShutDown {
+            return Ok(());
+        }
+    }
     let mut sub = dds.subscription::<PointCloud2>(&topic, port.type_name, &port.qos)?;
     let mut waiter = Waiter::new(&mut sub)?;
     setup.log.info(format!(
@@ -517,21 +582,56 @@ pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()>
     let mut out = Outbox::default();
     let mut frames = 0u64;
     let mut stats = Stats::new();
+    // The first frames that find no reader on our output are held a moment, in case the
+    // node downstream subscribes just after us (it too waited for its readers).
+    let mut pending: VecDeque<PointCloud2> = VecDeque::new();
+    let mut first = setup.wait_for_readers().is_some();
+    let mut hold: Option<Instant> = None;
     while !shutdown.is_stopped() {
-        waiter.wait(Duration::from_millis(100));
+        waiter.wait(if hold.is_some() {
+            READER_POLL
+        } else {
+            Duration::from_millis(100)
+        });
         stats.report(&setup.log);
         rebuild_on_change(&dds, build, &mut worker, setup);
         loop {
-            let msg = match sub.take() {
-                Ok(Some((msg, _info))) => msg,
+            match sub.take() {
+                Ok(Some((msg, _info))) => pending.push_back(msg),
                 Ok(None) => break,
-                Err(e) => {
-                    setup
-                        .log
-                        .warn(format!("dropped a sample on {topic}: {e:?}"));
-                    continue;
+                Err(e) => setup
+                    .log
+                    .warn(format!("dropped a sample on {topic}: {e:?}")),
+            }
+            if pending.len() > MAX_HELD {
+                pending.pop_front();
+                frames += 1;
+                stats.dropped += 1;
+                setup
+                    .log
+                    .warn(format!("frame {frames} dropped: more than {MAX_HELD} held"));
+            }
+        }
+        if first && !pending.is_empty() {
+            first = false;
+            if let Some(limit) = setup.wait_for_readers() {
+                if !first_output_matched(&dds, &pubs, setup) {
+                    hold = Some(Instant::now() + HOLD.min(limit / 2));
                 }
-            };
+            }
+        }
+        if let Some(until) = hold {
+            if first_output_matched(&dds, &pubs, setup) {
+                setup.log.info(format!(
+                    "reader on the output matched: {} held frame(s) go on",
+                    pending.len()
+                ));
+            } else if Instant::now() < until {
+                continue;
+            }
+            hold = None;
+        }
+        while let Some(msg) = pending.pop_front() {
             frames += 1;
             let cloud = match Cloud::try_from(&msg) {
                 Ok(c) => c,
@@ -575,6 +675,11 @@ pub fn run_source<S: Source>(setup: &Setup, build: Build<S>) -> Result<()> {
         setup.domain_id,
         published(&pubs)
     ));
+    if let Some(limit) = setup.wait_for_readers() {
+        if wait_for_reader(&dds, &pubs, setup, limit, &shutdown) == ReaderWait::ShutDown {
+            return Ok(());
+        }
+    }
     let mut out = Outbox::default();
     let mut next = Instant::now();
     let mut frames = 0u64;
