@@ -430,12 +430,100 @@ pub mod proportions {
     pub const BACK_DIP: f64 = 0.02;
 }
 
+/// How the trunk of a generated animal is built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Trunk {
+    /// The union of three ellipsoids: forequarter, barrel, hindquarter.
+    #[default]
+    Ellipsoids,
+    /// A loft of superellipse cross-sections along the body (see [`super::loft`]): a
+    /// dorsal line with a withers hump, a dip, the hips and a sloping rump, a squarer
+    /// section over the hips; a triangle mesh.
+    Loft,
+}
+
+impl Trunk {
+    pub const ALL: [Trunk; 2] = [Trunk::Ellipsoids, Trunk::Loft];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Trunk::Ellipsoids => "ellipsoids",
+            Trunk::Loft => "loft",
+        }
+    }
+}
+
+impl FromStr for Trunk {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        Trunk::ALL
+            .into_iter()
+            .find(|t| t.name() == s.trim())
+            .ok_or_else(|| format!("'{s}' is not a trunk family: must be ellipsoids or loft"))
+    }
+}
+
+/// What the animal model is built of beyond its [`AnimalDims`]: the trunk family and
+/// the head's presence and turn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AnimalStyle {
+    pub trunk: Trunk,
+    /// False: no head and no neck (a carcass-like trunk on legs, or a head hidden from
+    /// every camera).
+    pub head: bool,
+    /// Head and neck turned to the animal's left about the neck's base, degrees
+    /// (posture: looking sideways; negative: to the right).
+    pub head_yaw_deg: f64,
+}
+
+impl Default for AnimalStyle {
+    fn default() -> Self {
+        AnimalStyle {
+            trunk: Trunk::Ellipsoids,
+            head: true,
+            head_yaw_deg: 0.0,
+        }
+    }
+}
+
 /// Adds the animal (trunk: forequarter, barrel, hindquarter; head, neck, four legs) at
 /// `placement`, and returns its [`Body`] for the ground truth.
 pub fn add_animal(
     scene: &mut Scene,
     species: Species,
     dims: &AnimalDims,
+    placement: &Placement,
+) -> Body {
+    add_styled_animal(scene, species, dims, &AnimalStyle::default(), placement)
+}
+
+/// The landmarks of the ellipsoid trunk.
+fn ellipsoid_landmarks(dims: &AnimalDims) -> Landmarks {
+    use proportions::*;
+    let (l, w, d) = (dims.body_length, dims.body_width, dims.body_depth);
+    let (hw, hh) = (dims.withers_height, dims.hip_height);
+    let hind_depth = 0.85 * d;
+    Landmarks {
+        withers_x: FORE_X * l,
+        hip_x: HIND_X * l,
+        // Just behind the front legs.
+        girth_x: FRONT_LEG_X * l - 2.0 * dims.leg_radius,
+        shoulder_z: hw - 0.5 * d,
+        pin_z: hh - 0.35 * hind_depth,
+        region_half_length: 0.06 * l,
+        region_half_width: 0.25 * w,
+    }
+}
+
+/// Adds the animal with the trunk family and head of `style` at `placement`, and
+/// returns its [`Body`] for the ground truth. The head, neck and legs are the same
+/// primitives whatever the trunk.
+pub fn add_styled_animal(
+    scene: &mut Scene,
+    species: Species,
+    dims: &AnimalDims,
+    style: &AnimalStyle,
     placement: &Placement,
 ) -> Body {
     use proportions::*;
@@ -446,53 +534,78 @@ pub fn add_animal(
     let zc = dims.torso_center_height();
     let first = scene.objects().len();
 
-    // Trunk. The forequarter's top is the withers, the hindquarter's the hips; the
-    // barrel carries the back, a little lower, and the belly.
-    let (hw, hh) = (dims.withers_height, dims.hip_height);
-    let back = 0.5 * (hw + hh) - BACK_DIP * hw;
-    let hind_depth = 0.85 * d;
-    let barrel_depth = 1.02 * d;
-    let trunk = [
-        (
-            Vec3::new(FORE_X * l, 0.0, hw - 0.5 * d),
-            Vec3::new(FORE_HALF * l, 0.46 * w, 0.5 * d),
-        ),
-        (
-            Vec3::new(0.0, 0.0, back - 0.5 * barrel_depth),
-            Vec3::new(0.5 * l, 0.5 * w, 0.5 * barrel_depth),
-        ),
-        (
-            Vec3::new(HIND_X * l, 0.0, hh - 0.5 * hind_depth),
-            Vec3::new(HIND_HALF * l, 0.5 * dims.rump_width, 0.5 * hind_depth),
-        ),
-    ];
-    for (centre, semi) in trunk {
-        scene.add(Shape::ellipsoid(to_barn(centre), semi, turn), Label::Torso);
+    let mut landmarks = ellipsoid_landmarks(dims);
+    match style.trunk {
+        Trunk::Ellipsoids => {
+            // The forequarter's top is the withers, the hindquarter's the hips; the
+            // barrel carries the back, a little lower, and the belly.
+            let (hw, hh) = (dims.withers_height, dims.hip_height);
+            let back = 0.5 * (hw + hh) - BACK_DIP * hw;
+            let hind_depth = 0.85 * d;
+            let barrel_depth = 1.02 * d;
+            let trunk = [
+                (
+                    Vec3::new(FORE_X * l, 0.0, hw - 0.5 * d),
+                    Vec3::new(FORE_HALF * l, 0.46 * w, 0.5 * d),
+                ),
+                (
+                    Vec3::new(0.0, 0.0, back - 0.5 * barrel_depth),
+                    Vec3::new(0.5 * l, 0.5 * w, 0.5 * barrel_depth),
+                ),
+                (
+                    Vec3::new(HIND_X * l, 0.0, hh - 0.5 * hind_depth),
+                    Vec3::new(HIND_HALF * l, 0.5 * dims.rump_width, 0.5 * hind_depth),
+                ),
+            ];
+            for (centre, semi) in trunk {
+                scene.add(Shape::ellipsoid(to_barn(centre), semi, turn), Label::Torso);
+            }
+        }
+        Trunk::Loft => {
+            // Only non-finite dimensions fail here; the body then has no trunk and its
+            // truth says so.
+            if let Ok((mesh, lm)) = super::loft::animal_trunk(species, dims) {
+                scene.add(
+                    Shape::mesh(std::sync::Arc::new(mesh), turn, origin),
+                    Label::Torso,
+                );
+                landmarks = lm;
+            }
+        }
     }
 
-    // Head: tilted nose-down, placed forward of the torso with its top 10 % of its
-    // height below the withers.
-    let tilt = rot_y(dims.head_pitch_deg);
-    let semi = Vec3::new(dims.head_length, dims.head_width, dims.head_height) * 0.5;
-    let (s, c) = dims.head_pitch_deg.to_radians().sin_cos();
-    let head_half_z = ((semi.x * s).powi(2) + (semi.z * c).powi(2)).sqrt();
-    let head_center = Vec3::new(
-        0.5 * l + 0.45 * dims.head_length,
-        0.0,
-        dims.withers_height - head_half_z - 0.1 * dims.head_height,
-    );
-    scene.add(
-        Shape::ellipsoid(to_barn(head_center), semi, turn * tilt),
-        Label::Head,
-    );
-    scene.add(
-        Shape::Capsule {
-            a: to_barn(Vec3::new(0.36 * l, 0.0, zc + 0.2 * d)),
-            b: to_barn(head_center),
-            radius: dims.neck_radius,
-        },
-        Label::Neck,
-    );
+    if style.head {
+        // Head: tilted nose-down, placed forward of the torso with its top 10 % of its
+        // height below the withers; head and neck turned about the neck's base.
+        let neck_base = Vec3::new(0.36 * l, 0.0, zc + 0.2 * d);
+        let yaw = rot_z(style.head_yaw_deg);
+        let tilt = rot_y(dims.head_pitch_deg);
+        let semi = Vec3::new(dims.head_length, dims.head_width, dims.head_height) * 0.5;
+        let (s, c) = dims.head_pitch_deg.to_radians().sin_cos();
+        let head_half_z = ((semi.x * s).powi(2) + (semi.z * c).powi(2)).sqrt();
+        let straight = Vec3::new(
+            0.5 * l + 0.45 * dims.head_length,
+            0.0,
+            dims.withers_height - head_half_z - 0.1 * dims.head_height,
+        );
+        let head_center = if style.head_yaw_deg == 0.0 {
+            straight
+        } else {
+            neck_base + yaw * (straight - neck_base)
+        };
+        scene.add(
+            Shape::ellipsoid(to_barn(head_center), semi, turn * yaw * tilt),
+            Label::Head,
+        );
+        scene.add(
+            Shape::Capsule {
+                a: to_barn(neck_base),
+                b: to_barn(head_center),
+                radius: dims.neck_radius,
+            },
+            Label::Neck,
+        );
+    }
 
     let r = dims.leg_radius;
     for x in [FRONT_LEG_X * l, HIND_LEG_X * l] {
@@ -515,16 +628,7 @@ pub fn add_animal(
             origin,
             yaw_deg: placement.yaw_deg,
         },
-        landmarks: Landmarks {
-            withers_x: FORE_X * l,
-            hip_x: HIND_X * l,
-            // Just behind the front legs.
-            girth_x: FRONT_LEG_X * l - 2.0 * r,
-            shoulder_z: hw - 0.5 * d,
-            pin_z: hh - 0.35 * hind_depth,
-            region_half_length: 0.06 * l,
-            region_half_width: 0.25 * w,
-        },
+        landmarks,
         parts: (first..scene.objects().len()).collect(),
     }
 }
@@ -541,9 +645,19 @@ pub fn barn_with_animal(
     dims: &AnimalDims,
     placement: &Placement,
 ) -> (Scene, Body) {
+    barn_with_styled_animal(species, dims, &AnimalStyle::default(), placement)
+}
+
+/// The barn with one animal of the trunk family and head of `style`, and its [`Body`].
+pub fn barn_with_styled_animal(
+    species: Species,
+    dims: &AnimalDims,
+    style: &AnimalStyle,
+    placement: &Placement,
+) -> (Scene, Body) {
     let mut scene = Scene::new();
     add_barn(&mut scene);
-    let body = add_animal(&mut scene, species, dims, placement);
+    let body = add_styled_animal(&mut scene, species, dims, style, placement);
     (scene, body)
 }
 

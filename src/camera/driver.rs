@@ -10,7 +10,8 @@
 //! (`--output`) a fixed start, [`OFFLINE_START_NS`], plus `i / rate_hz` for frame `i`,
 //! so two offline runs with the same parameters write identical bytes.
 
-use super::barn::{AnimalDims, Clutter, Placement, Species};
+use super::barn::{AnimalDims, AnimalStyle, Clutter, Placement, Species, Trunk};
+use super::mesh_animal::MeshAnimal;
 use super::model::{CameraModel, Pose};
 use super::sensor::SensorModel;
 use super::shapes::Vec3;
@@ -21,6 +22,7 @@ use crate::msg::{BodySize, PointCloud2, RosMessage};
 use crate::node::{args, qos, NodeInfo, Outbox, Port, Source};
 use crate::params::{ParamError, ParamSpec, ParamValue, Params};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// The output port.
@@ -73,6 +75,10 @@ pub fn info() -> NodeInfo {
             p("animal.build", V::String(String::new()), "breed/age build: cattle calf, heifer, cow, bull; sheep lamb, ewe, ram; empty = the adult (cow, ewe)"),
             p("animal.variation", V::Double(0.0), "seeded individual variation: relative standard deviation of each body proportion (0.05 = 5 %), drawn from seed"),
             p("animal.head_pitch_deg", V::Double(35.0), "posture: nose-down tilt of the head, degrees (negative: head up)"),
+            p("animal.trunk", V::String("ellipsoids".into()), "trunk family of the generated animal: ellipsoids (forequarter, barrel, hindquarter) or loft (superellipse sections along a dorsal line with withers hump, dip, hips and sloping rump)"),
+            p("animal.head", V::String("present".into()), "present, or none (no head and no neck)"),
+            p("animal.head_yaw_deg", V::Double(0.0), "posture: head and neck turned to the animal's left about the neck base, degrees, in [-80, 80] (negative: right)"),
+            p("animal.mesh", V::String(String::new()), "a PLY or OBJ mesh rendered as the animal instead of the generated one, with its sidecar NAME.animal.yaml (body frame, landmarks, trunk parts; see camera::mesh_animal); animal.scale and animal.variation stretch it, animal.build and the trunk, head-yaw and leg postures do not apply"),
             p("animal.leg_spread", V::Double(0.0), "posture: feet this much farther apart than under the body, each side, m (>= 0)"),
             p("animal.speed_mps", V::Double(0.0), "walking speed along the heading, m/s; frame i at i / rate_hz s (0: standing)"),
             p("animal.seed", V::Integer(-1), "seed of the individual variation (-1: the seed parameter's value), so several cameras with their own noise seeds see one animal"),
@@ -337,6 +343,81 @@ pub fn sim_config(params: &Params) -> Result<SimConfig, ParamError> {
     };
     dims.head_pitch_deg = head_pitch;
     dims.leg_spread = non_negative(params, "animal.leg_spread")?;
+    let trunk_name = params.string("animal.trunk")?;
+    let trunk = trunk_name
+        .parse::<Trunk>()
+        .map_err(|e| invalid("animal.trunk", e, format!("'{trunk_name}'")))?;
+    let head = match params.string("animal.head")? {
+        "present" => true,
+        "none" => false,
+        other => {
+            return Err(invalid(
+                "animal.head",
+                "must be present or none",
+                format!("'{other}'"),
+            ))
+        }
+    };
+    let head_yaw_deg = finite(params, "animal.head_yaw_deg")?;
+    if head_yaw_deg.abs() > 80.0 {
+        return Err(invalid(
+            "animal.head_yaw_deg",
+            "must be in [-80, 80] degrees",
+            head_yaw_deg,
+        ));
+    }
+    let style = AnimalStyle {
+        trunk,
+        head,
+        head_yaw_deg,
+    };
+    let mesh_path = params.string("animal.mesh")?;
+    let mesh = if mesh_path.trim().is_empty() {
+        None
+    } else {
+        let refuse = |name: &str, why: &str| {
+            Err(invalid(
+                name,
+                format!("{why} with animal.mesh (a mesh animal has its own shape)"),
+                params.get(name).map(|v| v.to_string()).unwrap_or_default(),
+            ))
+        };
+        if !build.trim().is_empty() {
+            return refuse("animal.build", "must be empty");
+        }
+        if trunk != Trunk::Ellipsoids {
+            return refuse("animal.trunk", "must be left at ellipsoids");
+        }
+        if head_yaw_deg != 0.0 {
+            return refuse("animal.head_yaw_deg", "must be 0");
+        }
+        if dims.leg_spread != 0.0 {
+            return refuse("animal.leg_spread", "must be 0");
+        }
+        let animal = MeshAnimal::load(Path::new(mesh_path))
+            .map_err(|e| invalid("animal.mesh", e.to_string(), format!("'{mesh_path}'")))?;
+        if animal.species.is_some_and(|s| s != species) {
+            return Err(invalid(
+                "species",
+                format!(
+                    "must be {} for the mesh animal {mesh_path} (its sidecar says so)",
+                    animal.species.map_or("", |s| s.name())
+                ),
+                format!("'{}'", species.name()),
+            ));
+        }
+        // The same stretch the generated animal gets: scale, and the individual
+        // variation of length, width and height.
+        let factors = Vec3::new(
+            dims.body_length / base.body_length,
+            dims.body_width / base.body_width,
+            dims.withers_height / base.withers_height,
+        );
+        let animal = animal
+            .stretched(factors)
+            .map_err(|e| invalid("animal.mesh", e.to_string(), format!("'{mesh_path}'")))?;
+        Some(Arc::new(if head { animal } else { animal.headless() }))
+    };
     let clutter = params
         .strings("scene.clutter")?
         .iter()
@@ -355,6 +436,8 @@ pub fn sim_config(params: &Params) -> Result<SimConfig, ParamError> {
         sensor,
         species,
         dims,
+        style,
+        mesh,
         placement,
         speed_mps: finite(params, "animal.speed_mps")?,
         rate_hz: positive(params, "rate_hz")?,

@@ -6,6 +6,12 @@
 //!   platforms and releases);
 //! - [`shapes`]: analytic primitives (plane, box, sphere, capsule, cylinder, ellipsoid)
 //!   with exact ray intersections and signed distances;
+//! - [`loft`]: lofted trunks (superellipse sections along the body), the second
+//!   trunk family;
+//! - [`mesh`]: triangle meshes with a BVH (exact ray/triangle hits), PLY and OBJ
+//!   readers, placed in a scene as [`Shape::Mesh`];
+//! - [`mesh_animal`]: an animal from a PLY/OBJ mesh and a sidecar of landmarks and
+//!   trunk parts;
 //! - [`scene`]: labelled primitives and the nearest-hit ray caster;
 //! - [`barn`]: the barn (floor, back wall, stall bars) and an animal (three-ellipsoid
 //!   trunk, neck, head, legs) sized by species;
@@ -21,6 +27,9 @@
 
 pub mod barn;
 pub mod driver;
+pub mod loft;
+pub mod mesh;
+pub mod mesh_animal;
 pub mod model;
 pub mod render;
 pub mod rng;
@@ -30,7 +39,7 @@ pub mod shapes;
 pub mod sim;
 pub mod truth;
 
-pub use barn::{AnimalDims, Placement, Species};
+pub use barn::{AnimalDims, AnimalStyle, Placement, Species, Trunk};
 pub use model::{CameraModel, Pose};
 pub use render::{Frame, Renderer, NO_HIT};
 pub use scene::{Hit, Label, Object, Scene};

@@ -9,7 +9,9 @@
 //!
 //! Coordinates are metres in whatever frame the scene is built in (the barn frame, z up).
 
+use super::mesh::TriMesh;
 use nalgebra::{Matrix3, Vector3};
+use std::sync::Arc;
 
 pub type Vec3 = Vector3<f64>;
 
@@ -70,6 +72,13 @@ pub enum Shape {
         center: Vec3,
         semi_axes: Vec3,
         axes: Matrix3<f64>,
+    },
+    /// A triangle mesh built in its own frame, placed by `p_scene = rotation * p_mesh +
+    /// translation` (`rotation` orthonormal), so moving it needs no rebuild.
+    Mesh {
+        mesh: Arc<TriMesh>,
+        rotation: Matrix3<f64>,
+        translation: Vec3,
     },
 }
 
@@ -153,6 +162,11 @@ pub enum Prepared {
     Ellipsoid {
         center: Vec3,
         to_unit: Matrix3<f64>,
+    },
+    Mesh {
+        mesh: Arc<TriMesh>,
+        rotation: Matrix3<f64>,
+        translation: Vec3,
     },
 }
 
@@ -290,6 +304,18 @@ impl Prepared {
                 }
                 first_in(t0, t1, t_min, t_max)
             }
+            Prepared::Mesh {
+                mesh,
+                rotation,
+                translation,
+            } => {
+                // A rigid motion keeps distances: the same t in the mesh's frame.
+                let local = Ray {
+                    origin: rotation.tr_mul(&(ray.origin - translation)),
+                    dir: rotation.tr_mul(&ray.dir),
+                };
+                mesh.intersect(&local, t_min, t_max)
+            }
         }
     }
 }
@@ -379,6 +405,15 @@ impl Shape {
                     to_unit: Matrix3::from_diagonal(&inv) * axes.transpose(),
                 }
             }
+            Shape::Mesh {
+                mesh,
+                rotation,
+                translation,
+            } => Prepared::Mesh {
+                mesh: Arc::clone(mesh),
+                rotation: *rotation,
+                translation: *translation,
+            },
         }
     }
 
@@ -438,6 +473,11 @@ impl Shape {
                     k0 * (k0 - 1.0) / k1
                 }
             }
+            Shape::Mesh {
+                mesh,
+                rotation,
+                translation,
+            } => mesh.distance(&rotation.tr_mul(&(p - translation))),
         }
     }
 
@@ -479,6 +519,30 @@ impl Shape {
                 });
                 Some((center - e, center + e))
             }
+            Shape::Mesh {
+                mesh,
+                rotation,
+                translation,
+            } => {
+                // The box of the turned box's corners.
+                let (lo, hi) = mesh.bounds();
+                let mut out = (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY));
+                for k in 0..8 {
+                    let c = Vec3::from_fn(|i, _| if k >> i & 1 == 0 { lo[i] } else { hi[i] });
+                    let p = rotation * c + translation;
+                    out = (out.0.inf(&p), out.1.sup(&p));
+                }
+                Some(out)
+            }
+        }
+    }
+
+    /// `mesh` placed by the rigid motion `p_scene = rotation * p_mesh + translation`.
+    pub fn mesh(mesh: Arc<TriMesh>, rotation: Matrix3<f64>, translation: Vec3) -> Shape {
+        Shape::Mesh {
+            mesh,
+            rotation,
+            translation,
         }
     }
 }

@@ -1,7 +1,11 @@
 //! The simulated camera: a scene, a camera model and pose, a sensor model and a seed,
 //! producing frame after frame.
 
-use super::barn::{add_clutter, barn_with_animal, AnimalDims, Clutter, Placement, Species};
+use super::barn::{
+    add_barn, add_clutter, barn_with_styled_animal, AnimalDims, AnimalStyle, Clutter, Placement,
+    Species,
+};
+use super::mesh_animal::{add_mesh_animal, MeshAnimal};
 use super::model::{CameraModel, Pose};
 use super::render::{Frame, Renderer};
 use super::rng::mix;
@@ -9,6 +13,7 @@ use super::scene::Scene;
 use super::sensor::SensorModel;
 use super::shapes::Vec3;
 use super::truth::{self, Body, Truth, TruthError};
+use std::sync::Arc;
 
 /// Default camera position in the barn frame: 2.2 m to the side of the animal (which
 /// stands at the origin), 1.2 m high.
@@ -24,6 +29,11 @@ pub struct SimConfig {
     pub sensor: SensorModel,
     pub species: Species,
     pub dims: AnimalDims,
+    /// The trunk family and head of the generated animal.
+    pub style: AnimalStyle,
+    /// A mesh animal rendered instead of the generated one (`dims` and `style` then
+    /// unused, except by clutter).
+    pub mesh: Option<Arc<MeshAnimal>>,
     /// Where the animal stands at time 0.
     pub placement: Placement,
     /// Walking speed along its heading, m/s (0: standing still).
@@ -47,6 +57,8 @@ impl SimConfig {
             sensor: SensorModel::default(),
             species,
             dims: AnimalDims::of(species),
+            style: AnimalStyle::default(),
+            mesh: None,
             placement: Placement::default(),
             speed_mps: 0.0,
             rate_hz: 25.0,
@@ -166,7 +178,15 @@ impl Simulator {
 /// The barn with the configured animal at `placement`, then the clutter (the measured
 /// animal's primitives come before any clutter's).
 fn barn_scene_at(config: &SimConfig, placement: &Placement) -> (Scene, Body) {
-    let (mut scene, body) = barn_with_animal(config.species, &config.dims, placement);
+    let (mut scene, body) = match &config.mesh {
+        Some(animal) => {
+            let mut scene = Scene::new();
+            add_barn(&mut scene);
+            let body = add_mesh_animal(&mut scene, config.species, animal, placement);
+            (scene, body)
+        }
+        None => barn_with_styled_animal(config.species, &config.dims, &config.style, placement),
+    };
     for c in &config.clutter {
         add_clutter(&mut scene, *c, config.species, &config.dims);
     }
