@@ -484,7 +484,14 @@ fn make_scenarios_is_reproducible_and_matches_the_committed_bags() {
         out
     };
     let (a, b) = (make("a"), make("b"));
-    let names = ["cow_walk", "sheep", "calibration", "rig3", "cluttered_barn"];
+    let names = [
+        "cow_walk",
+        "sheep",
+        "calibration",
+        "rig3",
+        "cluttered_barn",
+        "loft_heifer",
+    ];
     for name in names {
         let file = format!("{name}.mcap");
         let bytes = std::fs::read(a.join(&file)).expect("written");

@@ -130,6 +130,22 @@ fn scenarios() -> Vec<Scenario> {
             ],
         },
         Scenario {
+            name: "loft_heifer",
+            summary: "a heifer with the loft trunk, head turned 30 degrees to its left, legs apart, 2 frames",
+            common: vec![
+                p("species", "cattle"),
+                p("seed", "6"),
+                p("frames", "2"),
+                p("rate_hz", "5.0"),
+                p("animal.build", "heifer"),
+                p("animal.trunk", "loft"),
+                p("animal.variation", "0.04"),
+                p("animal.head_yaw_deg", "30.0"),
+                p("animal.leg_spread", "0.08"),
+            ],
+            cameras: one(vec![]),
+        },
+        Scenario {
             name: "cluttered_barn",
             summary: "a cow with a second cow, a person and a feed bin, 6 frames at 5 Hz",
             common: vec![

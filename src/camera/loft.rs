@@ -84,12 +84,20 @@ pub fn tessellate(stations: &[Station], around: usize) -> Result<TriMesh, MeshEr
     let mut triangles = Vec::with_capacity(2 * stations.len() * m);
     for i in 0..stations.len() - 1 {
         for j in 0..m {
-            let (a, b, c, d) = (ring(i, j), ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1));
+            let (a, b, c, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
             triangles.push([a, c, b]);
             triangles.push([b, c, d]);
         }
     }
-    for (i, st) in [(0, &stations[0]), (stations.len() - 1, &stations[stations.len() - 1])] {
+    for (i, st) in [
+        (0, &stations[0]),
+        (stations.len() - 1, &stations[stations.len() - 1]),
+    ] {
         let centre = vertices.len() as u32;
         vertices.push(Vec3::new(st.x, 0.0, st.zc));
         for j in 0..m {
@@ -316,7 +324,10 @@ pub fn trunk_stations(species: Species, dims: &AnimalDims) -> Vec<Station> {
 /// and hip regions over the hump and the hips, the girth plane just behind the front
 /// legs (as for the ellipsoid trunk), the point of shoulder and the pin bone at the
 /// heights of the front and rear tips (the centres of the end sections).
-pub fn animal_trunk(species: Species, dims: &AnimalDims) -> Result<(TriMesh, Landmarks), MeshError> {
+pub fn animal_trunk(
+    species: Species,
+    dims: &AnimalDims,
+) -> Result<(TriMesh, Landmarks), MeshError> {
     let stations = trunk_stations(species, dims);
     let mesh = tessellate(&stations, TRUNK_AROUND)?;
     let l = dims.body_length;
@@ -370,7 +381,12 @@ pub fn tube(
     let ring = |i: usize, j: usize| (base + i * m + j % m) as u32;
     for i in 0..n - 1 {
         for j in 0..m {
-            let (a, b, c, d) = (ring(i, j), ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1));
+            let (a, b, c, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
             triangles.push([a, c, b]);
             triangles.push([b, c, d]);
         }
@@ -441,7 +457,13 @@ pub fn dairy_profile() -> Profile {
             (0.40, 1, 0.36),
             (0.52, 1, 0.33),
         ],
-        n_up: vec![(-0.56, 2.6), (-0.33, 3.6), (-0.1, 2.8), (0.21, 1.8), (0.52, 2.0)],
+        n_up: vec![
+            (-0.56, 2.6),
+            (-0.33, 3.6),
+            (-0.1, 2.8),
+            (0.21, 1.8),
+            (0.52, 2.0),
+        ],
         n_down: 2.2,
     }
 }
@@ -493,6 +515,10 @@ pub fn dairy_cow() -> Result<(super::mesh::MeshFile, String), MeshError> {
                 0.0
             };
             c.push(Vec3::new(x + dx, y, z));
+            if i == 1 {
+                // The hoof stands flat: the first segment is vertical.
+                c[0].x = c[1].x;
+            }
             let t = 0.55 + 0.45 * s.powf(1.5) + if hind { 0.35 * s * s } else { 0.15 * s * s };
             rad.push((r * t, r * t * if hind { 1.3 } else { 1.1 }));
         }

@@ -180,11 +180,16 @@ impl TriMesh {
         let inv = ray.dir.map(|d| 1.0 / d);
         let mut best = t_max;
         let mut found = false;
-        let mut stack: Vec<(u32, f64)> = Vec::with_capacity(64);
+        // The median split halves every node, so the depth is at most log2(triangles)
+        // + 1 and the stack (one pending sibling per level) never holds 64.
+        let mut stack = [(0u32, 0.0f64); 64];
+        let mut top = 0usize;
         let root = &self.nodes[0];
-        let t0 = box_entry(ray, &inv, &root.lo, &root.hi, t_min, best)?;
-        stack.push((0, t0));
-        while let Some((n, entry)) = stack.pop() {
+        stack[0] = (0, box_entry(ray, &inv, &root.lo, &root.hi, t_min, best)?);
+        top += 1;
+        while top > 0 {
+            top -= 1;
+            let (n, entry) = stack[top];
             if entry >= best {
                 continue;
             }
@@ -204,18 +209,24 @@ impl TriMesh {
                 let c_node = &self.nodes[c as usize];
                 box_entry(ray, &inv, &c_node.lo, &c_node.hi, t_min, best).map(|t| (c, t))
             };
+            let mut push = |item: (u32, f64)| {
+                if top < stack.len() {
+                    stack[top] = item;
+                    top += 1;
+                }
+            };
             match (hit(left), hit(right)) {
                 (Some(a), Some(b)) => {
                     // Nearer last, so it is popped first.
                     if a.1 <= b.1 {
-                        stack.push(b);
-                        stack.push(a);
+                        push(b);
+                        push(a);
                     } else {
-                        stack.push(a);
-                        stack.push(b);
+                        push(a);
+                        push(b);
                     }
                 }
-                (Some(a), None) | (None, Some(a)) => stack.push(a),
+                (Some(a), None) | (None, Some(a)) => push(a),
                 (None, None) => {}
             }
         }
@@ -661,7 +672,8 @@ pub fn parse_ply(bytes: &[u8]) -> Result<MeshFile, MeshError> {
                             )));
                         }
                         for _ in 0..n as usize {
-                            list_values.push(reader.scalar(*item, &element.name, name, index)? as i64);
+                            list_values
+                                .push(reader.scalar(*item, &element.name, name, index)? as i64);
                         }
                         if e == face && k == list {
                             face_list = list_values.clone();
@@ -835,7 +847,11 @@ pub fn parse_obj(bytes: &[u8]) -> Result<MeshFile, MeshError> {
     let text = std::str::from_utf8(bytes).map_err(|_| MeshError::Obj {
         line: 1 + bytes
             .iter()
-            .take(std::str::from_utf8(bytes).err().map_or(0, |e| e.valid_up_to()))
+            .take(
+                std::str::from_utf8(bytes)
+                    .err()
+                    .map_or(0, |e| e.valid_up_to()),
+            )
             .filter(|&&b| b == b'\n')
             .count(),
         reason: "not UTF-8 text".into(),
@@ -991,7 +1007,11 @@ pub fn uv_sphere(center: Vec3, radius: f64, rings: usize, segments: usize) -> Tr
             vertices.push(
                 center
                     + radius
-                        * Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()),
+                        * Vec3::new(
+                            theta.sin() * phi.cos(),
+                            theta.sin() * phi.sin(),
+                            theta.cos(),
+                        ),
             );
         }
     }
@@ -1005,7 +1025,12 @@ pub fn uv_sphere(center: Vec3, radius: f64, rings: usize, segments: usize) -> Tr
     }
     for i in 1..rings - 1 {
         for j in 0..segments {
-            let (a, b, c, d) = (ring(i, j), ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1));
+            let (a, b, c, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
             triangles.push([a, c, b]);
             triangles.push([b, c, d]);
         }
@@ -1057,7 +1082,9 @@ mod tests {
         for _ in 0..500 {
             let o = c + unit(&mut rng) * 3.0;
             let ray = Ray::new(o, c - o);
-            let t = mesh.intersect(&ray, 0.0, 10.0).expect("aimed at the centre");
+            let t = mesh
+                .intersect(&ray, 0.0, 10.0)
+                .expect("aimed at the centre");
             // A chord of the polyhedron is inside the sphere by at most r (1 - cos).
             let d = (ray.at(t) - c).norm();
             assert!(d <= r + 1e-12 && d > r * (1.0 - 1e-3), "{d}");
@@ -1130,13 +1157,19 @@ mod tests {
         let head = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n\
             property float y\nproperty float z\nelement face 1\n\
             property list uchar int vertex_indices\nend_header\n";
-        let e = err(parse_ply(format!("{head}0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n").as_bytes()));
+        let e = err(parse_ply(
+            format!("{head}0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n").as_bytes(),
+        ));
         assert!(e.contains("vertex 7") && e.contains("3 vertices"), "{e}");
         let e = err(parse_ply(format!("{head}0 0 0\n1 0 0\n").as_bytes()));
         assert!(e.contains("ends after 2 of 3 vertex"), "{e}");
-        let e = err(parse_ply(format!("{head}0 0 0\n1 zero 0\n0 1 0\n3 0 1 2\n").as_bytes()));
+        let e = err(parse_ply(
+            format!("{head}0 0 0\n1 zero 0\n0 1 0\n3 0 1 2\n").as_bytes(),
+        ));
         assert!(e.contains("'zero'") && e.contains("line 11"), "{e}");
-        let e = err(parse_ply(format!("{head}0 0 0\n1 0 0\n0 1 0\n2 0 1\n").as_bytes()));
+        let e = err(parse_ply(
+            format!("{head}0 0 0\n1 0 0\n0 1 0\n2 0 1\n").as_bytes(),
+        ));
         assert!(e.contains("2 vertices"), "{e}");
         let e = err(parse_ply(b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n"));
         assert!(e.contains("no face element"), "{e}");

@@ -103,10 +103,7 @@ impl Sidecar {
         for k in top.keys() {
             let name = k.as_str().unwrap_or("?");
             if !KEYS.contains(&name) {
-                return Err(format!(
-                    "unknown key '{name}' (known: {})",
-                    KEYS.join(", ")
-                ));
+                return Err(format!("unknown key '{name}' (known: {})", KEYS.join(", ")));
             }
         }
         let number = |y: &Yaml, key: &str| -> Result<f64, String> {
@@ -133,7 +130,10 @@ impl Sidecar {
         };
         let species = match &doc["species"] {
             Yaml::BadValue | Yaml::Null => None,
-            Yaml::String(s) => Some(s.parse::<Species>().map_err(|e| format!("'species': {e}"))?),
+            Yaml::String(s) => Some(
+                s.parse::<Species>()
+                    .map_err(|e| format!("'species': {e}"))?,
+            ),
             _ => return Err("'species' must be cattle or sheep".into()),
         };
         let unit_m = match &doc["unit_m"] {
@@ -162,7 +162,9 @@ impl Sidecar {
             region_half_width: l("region_half_width")?,
         };
         if landmarks.region_half_length <= 0.0 || landmarks.region_half_width <= 0.0 {
-            return Err("'landmarks.region_half_length' and 'region_half_width' must be > 0".into());
+            return Err(
+                "'landmarks.region_half_length' and 'region_half_width' must be > 0".into(),
+            );
         }
         let parts = &doc["parts"];
         let names = |key: &str| -> Result<Vec<String>, String> {
@@ -257,7 +259,9 @@ impl MeshAnimal {
                       key: &str|
          -> Result<(), MeshAnimalError> {
             for n in names {
-                let i = file.part_index(n).map_err(|e| err(format!("'parts.{key}': {e}")))?;
+                let i = file
+                    .part_index(n)
+                    .map_err(|e| err(format!("'parts.{key}': {e}")))?;
                 if labels[i as usize].is_some() {
                     return Err(err(format!("part '{n}' is listed twice")));
                 }
@@ -267,7 +271,8 @@ impl MeshAnimal {
         };
         match &sidecar.trunk {
             None => {
-                if !(sidecar.head.is_empty() && sidecar.neck.is_empty() && sidecar.legs.is_empty()) {
+                if !(sidecar.head.is_empty() && sidecar.neck.is_empty() && sidecar.legs.is_empty())
+                {
                     return Err(err(
                         "'parts.trunk: all' leaves no part for head, neck or legs".into(),
                     ));
