@@ -16,11 +16,12 @@
 //!   segmented and measured.
 //!
 //! The animal of case `i` is drawn from `seed` and `i` only: its build (calf to bull,
-//! lamb to ram), individual variation, head pitch, leg spread, place and heading, and
-//! the camera noise.
+//! lamb to ram), individual variation, head pitch and turn, leg spread, place and
+//! heading, and the camera noise; the trunk family (three ellipsoids, or the loft of
+//! superellipse sections) is chosen by the caller.
 
 use crate::calibrate::{calibrate, CalibrateParams, Targets};
-use crate::camera::barn::{add_animal, AnimalDims, Placement};
+use crate::camera::barn::{add_styled_animal, AnimalDims, AnimalStyle, Placement, Trunk};
 use crate::camera::model::{CameraModel, Pose};
 use crate::camera::render::Renderer;
 use crate::camera::rng::{mix, SplitMix64};
@@ -73,12 +74,21 @@ pub struct Case {
     pub species: Species,
     pub build: &'static str,
     pub dims: AnimalDims,
+    /// Trunk family and head posture.
+    pub style: AnimalStyle,
     pub placement: Placement,
     pub noise_seed: u64,
 }
 
-/// Draws case `index` of `species` from `seed`.
+/// Draws case `index` of `species` from `seed`, with the three-ellipsoid trunk.
 pub fn case(species: Species, seed: u64, index: u64) -> Case {
+    case_of(species, Trunk::Ellipsoids, seed, index)
+}
+
+/// Draws case `index` of `species` with the `trunk` family from `seed`: a build, its
+/// individual variation, the head's pitch and (one animal in four) a turned head, legs
+/// apart, place and heading, the camera noise.
+pub fn case_of(species: Species, trunk: Trunk, seed: u64, index: u64) -> Case {
     let mut rng = SplitMix64::new(mix(mix(seed, index), species as u64 + 0x5eed));
     let builds = AnimalDims::presets(species);
     let build = builds[(rng.next_u64() % builds.len() as u64) as usize];
@@ -92,10 +102,21 @@ pub fn case(species: Species, seed: u64, index: u64) -> Case {
         y: 0.1 * (rng.next_f64() - 0.5),
         yaw_deg: 16.0 * (rng.next_f64() - 0.5),
     };
+    let turned = rng.next_f64() < 0.25;
+    let style = AnimalStyle {
+        trunk,
+        head: true,
+        head_yaw_deg: if turned {
+            40.0 * (rng.next_f64() - 0.5)
+        } else {
+            0.0
+        },
+    };
     Case {
         species,
         build,
         dims,
+        style,
         placement,
         noise_seed: rng.next_u64(),
     }
@@ -219,7 +240,13 @@ pub fn run_with(
     let poses = cameras(mode, case.dims.withers_height);
     let mut scene = Scene::new();
     scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
-    let body = add_animal(&mut scene, case.species, &case.dims, &case.placement);
+    let body = add_styled_animal(
+        &mut scene,
+        case.species,
+        &case.dims,
+        &case.style,
+        &case.placement,
+    );
     let truth = truth::measure(&scene, &body).map_err(|e| e.to_string())?;
     let renderer = Renderer::new(CameraModel::o3d303());
     let mut sensor = SensorModel::default();

@@ -8,6 +8,7 @@
 //! bias, how many animals it was not measured on, and the measurement time per animal.
 
 use livestock_perception::accuracy::{self, stats, Mode, Outcome, RangeSetup};
+use livestock_perception::camera::barn::Trunk;
 use livestock_perception::measure::{param_specs, MeasureParams};
 use livestock_perception::node::args;
 use livestock_perception::params::Params;
@@ -22,10 +23,11 @@ struct Options {
     verbose: bool,
     range: RangeSetup,
     calibrate: bool,
+    trunk: Trunk,
     params: MeasureParams,
 }
 
-const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
+const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
 
 fn options() -> Result<Options, String> {
     let cl = args::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
@@ -37,6 +39,7 @@ fn options() -> Result<Options, String> {
         verbose: false,
         range: RangeSetup::default(),
         calibrate: false,
+        trunk: Trunk::Ellipsoids,
         params: MeasureParams::default(),
     };
     let mut it = cl.args.into_iter();
@@ -62,6 +65,13 @@ fn options() -> Result<Options, String> {
                 o.range.range_scale = Some(f);
             }
             "--calibrate" => o.calibrate = true,
+            "--trunk" => {
+                o.trunk = match value("ellipsoids or loft")?.as_str() {
+                    "ellipsoids" => Trunk::Ellipsoids,
+                    "loft" => Trunk::Loft,
+                    other => return Err(format!("--trunk: '{other}' is not ellipsoids or loft")),
+                }
+            }
             "-h" | "--help" => return Err(USAGE.into()),
             other => return Err(format!("unknown argument '{other}'\n{USAGE}")),
         }
@@ -104,7 +114,7 @@ fn main() -> ExitCode {
     let mut outcomes: Vec<Outcome> = Vec::new();
     for (species, n) in [(Species::Cattle, o.cattle), (Species::Sheep, o.sheep)] {
         for i in 0..n {
-            let case = accuracy::case(species, o.seed, i);
+            let case = accuracy::case_of(species, o.trunk, o.seed, i);
             match accuracy::run_with(&case, o.mode, &o.params, &o.range) {
                 Ok(out) => {
                     if o.verbose {
@@ -123,11 +133,12 @@ fn main() -> ExitCode {
         }
     }
     println!(
-        "accuracy: {} cattle + {} sheep, seed {}, mode {}, range scale {}{}",
+        "accuracy: {} cattle + {} sheep, seed {}, mode {}, trunk {:?}, range scale {}{}",
         o.cattle,
         o.sheep,
         o.seed,
         o.mode,
+        o.trunk,
         o.range.range_scale.unwrap_or(1.0),
         if o.calibrate { ", calibrated" } else { "" }
     );
