@@ -7,7 +7,8 @@
 //! - [`io`]: cloud files (PCD, PLY, plain-text x y z);
 //! - [`bag`]: rosbag2-compatible MCAP bags, streamed;
 //! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
-//!   shared by the stages and the node runtime without tying the stages to it.
+//!   shared by the stages and the node runtime without tying the stages to it;
+//! - [`scan`]: the whole chain in-process on scan files, the ground found.
 
 pub mod bag;
 pub mod camera;
@@ -19,5 +20,6 @@ pub mod measure;
 pub mod msg;
 pub mod node;
 pub mod params;
+pub mod scan;
 pub mod segment;
 pub mod species;

@@ -1,0 +1,131 @@
+//! `scan`: measures an animal from scan files, the whole chain in-process (see
+//! `livestock_perception::scan`).
+
+use anyhow::{bail, Context, Result};
+use livestock_perception::measure::Species;
+use livestock_perception::node::args;
+use livestock_perception::params::{Params, ParamsFile};
+use livestock_perception::scan::{param_specs, scan_files, GroundHint, ScanInput, ScanParams};
+use std::process::ExitCode;
+
+const USAGE: &str = "\
+usage: scan FILE[@POSE] ... [--species cattle|sheep] [--json] [--up x,y,z]
+            [--ground a,b,c,d] [--ros-args -p name:=value ... --params-file f.yaml]
+
+Measures one animal from scan files: PCD, PLY (float or double coordinates, any extra
+properties, as Open3D writes them) or text x y z (.txt .xyz .asc .pts .csv). Each file
+may carry a pose file after '@': 16 whitespace-separated numbers, a row-major 4x4
+world_from_sensor rigid transform; the files are moved into the world frame with their
+poses and merged. World z is not assumed to be up: the ground is found, as the floor
+the animal stands on or, when the cloud has no floor, as the plane through its hooves.
+
+options:
+  --species S      cattle (default) or sheep
+  --json           print one JSON object on the last line instead of YAML
+  --up x,y,z       the up direction in the world frame (for clouds without floor or legs)
+  --ground a,b,c,d the ground plane a x + b y + c z + d = 0 in the world frame
+  --help           this text, then the parameters
+
+Output: the BodySize fields (as msg/BodySize.msg names them, ground frame: z up, ground
+z = 0), then `ground` (floor, hooves or given: which ground was used; hooves lowers the
+confidence), `ground_plane` (the ground in the world frame, unit normal up) and
+`landmarks` (name: [x, y, z] in the ground frame). A dimension that could not be
+measured is NaN: `.nan` in YAML, `null` in JSON. Exit status 1 on any error (a missing
+file, a bad pose file, no animal, no ground found: then give --up or --ground).
+";
+
+fn vector<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{flag} {text}: not {N} comma-separated numbers"))?;
+    let arr: [f64; N] = values
+        .try_into()
+        .map_err(|v: Vec<f64>| anyhow::anyhow!("{flag} {text}: {} numbers, {N} needed", v.len()))?;
+    if !arr.iter().all(|v| v.is_finite()) {
+        bail!("{flag} {text}: every number must be finite");
+    }
+    Ok(arr)
+}
+
+fn help() -> String {
+    let mut out = USAGE.to_string();
+    out.push_str("\nparameters (--ros-args -p name:=value):\n");
+    for spec in param_specs() {
+        out.push_str(&format!(
+            "  {} ({}, default {}): {}\n",
+            spec.name,
+            spec.default.type_name(),
+            spec.default,
+            spec.description
+        ));
+    }
+    out
+}
+
+fn run() -> Result<Option<String>> {
+    let cli = args::parse(std::env::args().skip(1))?;
+    let mut inputs = Vec::new();
+    let mut species = Species::Cattle;
+    let mut json = false;
+    let mut hint = GroundHint::None;
+    let mut it = cli.args.iter();
+    while let Some(arg) = it.next() {
+        let mut value = || {
+            it.next()
+                .with_context(|| format!("{arg} needs a value (see --help)"))
+        };
+        match arg.as_str() {
+            "-h" | "--help" => return Ok(Some(help())),
+            "--species" => species = value()?.parse().map_err(anyhow::Error::msg)?,
+            "--json" => json = true,
+            "--up" => {
+                if matches!(hint, GroundHint::Plane(_)) {
+                    bail!("--up and --ground cannot both be given");
+                }
+                hint = GroundHint::Up(vector::<3>("--up", value()?)?);
+            }
+            "--ground" => {
+                if matches!(hint, GroundHint::Up(_)) {
+                    bail!("--up and --ground cannot both be given");
+                }
+                hint = GroundHint::Plane(vector::<4>("--ground", value()?)?);
+            }
+            other if other.starts_with("--") => {
+                bail!("unknown option '{other}' (see --help)")
+            }
+            file => inputs.push(ScanInput::parse(file)),
+        }
+    }
+    if inputs.is_empty() {
+        bail!("no scan file given\n\n{USAGE}");
+    }
+    let files = cli
+        .ros
+        .params_files
+        .iter()
+        .map(|p| ParamsFile::read(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let params = Params::resolve(&param_specs(), "/scan", "scan", &files, &cli.ros.params)?;
+    let params = ScanParams::from_params(&params)?;
+    let result = scan_files(&inputs, species, hint, &params)?;
+    Ok(Some(if json {
+        result.to_json() + "\n"
+    } else {
+        result.to_yaml()
+    }))
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(out) => {
+            print!("{}", out.unwrap_or_default());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("Error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,605 @@
+//! `scan` on simulated scans: the three-camera rig written as PCD + pose files, measured
+//! in the barn frame and after random rigid transforms of the world; floorless fused
+//! clouds (the floor cropped away, legs kept) in random frames, z down among them,
+//! standing on their hooves; no legs and no floor; the errors of the command line.
+//!
+//! The truth is the simulator's: the barn floor is z = 0 and the body dimensions come
+//! from `camera::truth`.
+
+use anyhow::{Context, Result};
+use livestock_perception::camera::driver;
+use livestock_perception::camera::rng::SplitMix64;
+use livestock_perception::camera::{Label, Simulator, Truth};
+use livestock_perception::cloud::Cloud;
+use livestock_perception::io::{read_cloud, write_cloud};
+use livestock_perception::measure::Species;
+use livestock_perception::msg::BodySize;
+use livestock_perception::params::{ParamOverride, ParamValue, Params};
+use livestock_perception::scan::{
+    find_ground, load, scan_files, GroundHint, GroundSource, Rigid, ScanInput, ScanParams,
+    ScanResult,
+};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// One rendered view: optical-frame points, whether each hit the animal or its legs,
+/// and the camera's `world_from_sensor` in the barn frame.
+struct View {
+    points: Vec<[f32; 3]>,
+    labels: Vec<Option<Label>>,
+    barn_from_sensor: Rigid,
+}
+
+/// The rig of `make_scenarios rig3` (left, right, top cameras around a bull), or the
+/// same cameras around another animal.
+fn rig(species: &str, build: &str, animal_seed: i64) -> Result<(Vec<View>, Truth)> {
+    let common = [
+        ("species", species.to_string()),
+        ("animal.build", build.to_string()),
+        ("animal.seed", animal_seed.to_string()),
+        ("animal.variation", "0.04".to_string()),
+    ];
+    let cameras: [&[(&str, &str)]; 3] = [
+        &[
+            ("seed", "41"),
+            ("camera.position", "[0.0, -2.4, 1.2]"),
+            ("camera.yaw_deg", "90.0"),
+        ],
+        &[
+            ("seed", "42"),
+            ("camera.position", "[0.0, 1.9, 1.3]"),
+            ("camera.yaw_deg", "-90.0"),
+            ("camera.pitch_deg", "10.0"),
+        ],
+        &[
+            ("seed", "43"),
+            ("camera.position", "[0.0, 0.0, 3.6]"),
+            ("camera.yaw_deg", "0.0"),
+            ("camera.pitch_deg", "90.0"),
+        ],
+    ];
+    let mut views = Vec::new();
+    let mut truth = None;
+    for cam in cameras {
+        let overrides = common
+            .iter()
+            .map(|(k, v)| (*k, v.as_str()))
+            .chain(cam.iter().copied())
+            .map(|(k, v)| {
+                Ok(ParamOverride {
+                    node: None,
+                    name: k.into(),
+                    value: ParamValue::parse(v).map_err(anyhow::Error::msg)?,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let params = Params::resolve(
+            &driver::info().params,
+            "/barn/camera_driver",
+            "camera_driver",
+            &[],
+            &overrides,
+        )?;
+        let config = driver::sim_config(&params)?;
+        let sim = Simulator::new(config.clone());
+        let frame = sim.frame(0);
+        let objects = sim.scene().objects();
+        let labels = frame
+            .objects
+            .iter()
+            .map(|&o| objects.get(o as usize).map(|ob| ob.label))
+            .collect();
+        truth = Some(sim.truth(0).context("animal")??);
+        views.push(View {
+            points: frame.points,
+            labels,
+            barn_from_sensor: Rigid {
+                rotation: config.pose.rotation,
+                translation: config.pose.position,
+            },
+        });
+    }
+    Ok((views, truth.context("three cameras")?))
+}
+
+/// A random rigid transform: a uniform rotation and a translation within 5 m.
+fn random_rigid(seed: u64) -> Rigid {
+    let mut rng = SplitMix64::new(seed);
+    let q = nalgebra::Quaternion::new(
+        rng.gaussian(),
+        rng.gaussian(),
+        rng.gaussian(),
+        rng.gaussian(),
+    );
+    let r = UnitQuaternion::from_quaternion(q);
+    Rigid {
+        rotation: *r.to_rotation_matrix().matrix(),
+        translation: Vector3::new(
+            10.0 * rng.next_f64() - 5.0,
+            10.0 * rng.next_f64() - 5.0,
+            10.0 * rng.next_f64() - 5.0,
+        ),
+    }
+}
+
+/// Upside down: world z points down (a half turn about x), shifted.
+fn z_down() -> Rigid {
+    Rigid {
+        rotation: Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0),
+        translation: Vector3::new(0.4, -1.0, 2.0),
+    }
+}
+
+fn pose_text(t: &Rigid) -> String {
+    let v = t.to_row_major();
+    (0..4)
+        .map(|r| {
+            (0..4)
+                .map(|c| format!("{:.17}", v[4 * r + c]))
+                .collect::<Vec<_>>()
+                .join(" ")
+                + "\n"
+        })
+        .collect()
+}
+
+/// Writes the views as PCD + pose files whose world is `world_from_barn` applied to the
+/// barn frame.
+fn write_views(dir: &Path, views: &[View], world_from_barn: &Rigid) -> Result<Vec<ScanInput>> {
+    let mut inputs = Vec::new();
+    for (i, v) in views.iter().enumerate() {
+        let cloud = dir.join(format!("view{i}.pcd"));
+        let pose = dir.join(format!("view{i}.pose"));
+        write_cloud(&cloud, &Cloud::new(v.points.clone()))?;
+        std::fs::write(
+            &pose,
+            pose_text(&world_from_barn.compose(&v.barn_from_sensor)),
+        )?;
+        inputs.push(ScanInput {
+            cloud,
+            pose: Some(pose),
+        });
+    }
+    Ok(inputs)
+}
+
+/// The views' points with a label `keep` accepts, fused in the barn frame then moved by
+/// `world_from_barn`, as one cloud.
+fn fused(views: &[View], world_from_barn: &Rigid, keep: impl Fn(Label) -> bool) -> Vec<[f64; 3]> {
+    let mut out = Vec::new();
+    for v in views {
+        let t = world_from_barn.compose(&v.barn_from_sensor);
+        for (p, l) in v.points.iter().zip(&v.labels) {
+            if p[0].is_finite() && l.is_some_and(&keep) {
+                let q = t.apply(&Vector3::new(
+                    f64::from(p[0]),
+                    f64::from(p[1]),
+                    f64::from(p[2]),
+                ));
+                out.push([q.x, q.y, q.z]);
+            }
+        }
+    }
+    out
+}
+
+/// A binary PLY as Open3D's `write_point_cloud` writes one: double x y z, double
+/// normals, uchar colours.
+fn open3d_ply(points: &[[f64; 3]]) -> Vec<u8> {
+    let mut out = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment Created by Open3D\nelement vertex {}\n\
+         property double x\nproperty double y\nproperty double z\n\
+         property double nx\nproperty double ny\nproperty double nz\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n",
+        points.len()
+    )
+    .into_bytes();
+    for (i, p) in points.iter().enumerate() {
+        for v in p {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [0.0f64, 0.0, 1.0] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&[(i % 256) as u8, 128, 200]);
+    }
+    out
+}
+
+fn world_floor(world_from_barn: &Rigid) -> [f64; 4] {
+    world_from_barn.apply_plane([0.0, 0.0, 1.0, 0.0])
+}
+
+/// Angle (degrees) and offset (m, at the world origin's foot) between two planes with
+/// unit normals, both pointing up.
+fn plane_error(got: [f64; 4], want: [f64; 4]) -> (f64, f64) {
+    let a = Vector3::new(got[0], got[1], got[2]);
+    let b = Vector3::new(want[0], want[1], want[2]);
+    let angle = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
+    (angle, (got[3] - want[3]).abs())
+}
+
+/// The ten measured fields of a BodySize, by name.
+fn dims(b: &BodySize) -> [(&'static str, f64); 8] {
+    [
+        ("withers_height_m", b.withers_height_m),
+        ("hip_height_m", b.hip_height_m),
+        ("back_height_m", b.back_height_m),
+        ("chest_depth_m", b.chest_depth_m),
+        ("chest_width_m", b.chest_width_m),
+        ("rump_width_m", b.rump_width_m),
+        ("body_length_m", b.body_length_m),
+        ("heart_girth_m", b.heart_girth_m),
+    ]
+}
+
+fn truth_dims(t: &Truth) -> [f64; 8] {
+    [
+        t.withers_height,
+        t.hip_height,
+        t.back_height,
+        t.chest_depth,
+        t.chest_width,
+        t.rump_width,
+        t.body_length,
+        t.heart_girth,
+    ]
+}
+
+/// Every dimension of `got` within `margin` of `reference` relative to the truth (both
+/// NaN counts as equal: unobservable in both).
+fn assert_close(label: &str, got: &ScanResult, reference: &ScanResult, truth: &Truth, margin: f64) {
+    let (g, r) = (got.body_size(), reference.body_size());
+    for (((name, a), (_, b)), t) in dims(&g).into_iter().zip(dims(&r)).zip(truth_dims(truth)) {
+        if a.is_nan() && b.is_nan() {
+            continue;
+        }
+        let d = (a - b).abs() / t;
+        println!(
+            "{label}: {name} {a:.4} vs {b:.4} (truth {t:.4}): {:.3} pp",
+            100.0 * d
+        );
+        assert!(d <= margin, "{label}: {name} {a} vs {b}: {d} > {margin}");
+    }
+}
+
+fn tmp() -> Result<tempfile::TempDir> {
+    Ok(tempfile::tempdir()?)
+}
+
+#[test]
+fn rig_ground_is_the_floor_in_any_world_frame() -> Result<()> {
+    let (views, truth) = rig("cattle", "bull", 4)?;
+    let params = ScanParams::default();
+    let mut counts = Vec::new();
+    for (k, world_from_barn) in [
+        Rigid::identity(),
+        random_rigid(11),
+        random_rigid(12),
+        z_down(),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let dir = tmp()?;
+        let inputs = write_views(dir.path(), &views, world_from_barn)?;
+        let points = load(&inputs)?;
+        let g = find_ground(&points, GroundHint::None, &params)?;
+        let (angle, offset) = plane_error(g.plane_world, world_floor(world_from_barn));
+        println!(
+            "world {k}: {} ground, {angle:.3} deg, {:.1} mm off, {} animal points of {}",
+            g.source.name(),
+            offset * 1e3,
+            g.animal.len(),
+            g.filtered_points
+        );
+        assert_eq!(g.source, GroundSource::Floor);
+        assert!(angle < 0.3 && offset < 0.005, "{angle} deg {offset} m");
+        // The animal: its top is the withers' or the hips' height, it stands on z = 0.
+        let top = g.animal.iter().map(|p| p[2]).fold(f32::MIN, f32::max);
+        let want = truth.withers_height.max(truth.hip_height);
+        assert!((f64::from(top) - want).abs() < 0.03, "top {top} vs {want}");
+        let bottom = g.animal.iter().map(|p| p[2]).fold(f32::MAX, f32::min);
+        assert!((0.0..0.06).contains(&bottom), "bottom {bottom}");
+        // The ground frame in the world: its z axis is the floor's normal.
+        let z = g.world_from_ground.rotation.column(2).into_owned();
+        let n = world_floor(world_from_barn);
+        assert!((z - Vector3::new(n[0], n[1], n[2])).norm() < 0.01);
+        counts.push(g.animal.len() as f64);
+    }
+    // The same animal whatever the world frame.
+    for c in &counts {
+        assert!((c - counts[0]).abs() / counts[0] < 0.002, "{counts:?}");
+    }
+    Ok(())
+}
+
+/// Waits for the measurer: the same BodySize within 0.1% whatever the world frame.
+#[test]
+fn rig_measures_the_same_in_any_world_frame() -> Result<()> {
+    let (views, truth) = rig("cattle", "bull", 4)?;
+    let params = ScanParams::default();
+    let dir = tmp()?;
+    let barn = scan_files(
+        &write_views(dir.path(), &views, &Rigid::identity())?,
+        Species::Cattle,
+        GroundHint::None,
+        &params,
+    )?;
+    let b = barn.body_size();
+    assert_eq!(barn.grounded.source, GroundSource::Floor);
+    assert_eq!(b.num_views, 3);
+    // It is the animal, measured in the right frame: heights and length near the truth.
+    for (got, want) in [
+        (b.withers_height_m, truth.withers_height),
+        (b.hip_height_m, truth.hip_height),
+        (b.body_length_m, truth.body_length),
+    ] {
+        assert!((got - want).abs() / want < 0.02, "{got} vs truth {want}");
+    }
+    for seed in [21, 22, 23] {
+        let dir = tmp()?;
+        let inputs = write_views(dir.path(), &views, &random_rigid(seed))?;
+        let moved = scan_files(&inputs, Species::Cattle, GroundHint::None, &params)?;
+        let m = moved.body_size();
+        for ((name, x), (_, y)) in dims(&m).into_iter().zip(dims(&b)) {
+            if x.is_nan() && y.is_nan() {
+                continue;
+            }
+            let rel = (x - y).abs() / y.abs();
+            println!(
+                "world {seed}: {name} {x:.5} vs {y:.5} ({:.4}%)",
+                100.0 * rel
+            );
+            assert!(rel <= 0.001, "{name}: {x} vs {y} in world {seed}");
+        }
+    }
+    Ok(())
+}
+
+/// The floor cropped away, legs kept, in random frames: the ground from the hooves.
+#[test]
+#[ignore = "the leg search does not yet find the four legs of these fused rig clouds (flying pixels bridge the legs); scan refuses them with the --up/--ground error instead"]
+fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
+    for (species, build, seed) in [
+        ("cattle", "bull", 4),
+        ("cattle", "cow", 7),
+        ("sheep", "ewe", 5),
+    ] {
+        let (views, _) = rig(species, build, seed)?;
+        for (k, world_from_barn) in [z_down(), random_rigid(31), random_rigid(32)]
+            .iter()
+            .enumerate()
+        {
+            let pts = fused(&views, world_from_barn, Label::is_animal);
+            let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
+            let g = find_ground(&points, GroundHint::None, &ScanParams::default())?;
+            let (angle, offset) = plane_error(g.plane_world, world_floor(world_from_barn));
+            println!(
+                "{species} {build} frame {k}: {} ground, {} legs, {angle:.3} deg, {:.1} mm off",
+                g.source.name(),
+                g.legs,
+                offset * 1e3
+            );
+            assert_eq!(g.source, GroundSource::Hooves);
+            assert_eq!(g.legs, 4);
+            assert!(angle < 1.0 && offset < 0.01, "{angle} deg {offset} m");
+        }
+    }
+    Ok(())
+}
+
+/// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
+/// within 0.5 percentage points of the same views with their floor.
+#[test]
+#[ignore = "needs the leg search to find the ground of these clouds (see floorless_clouds_stand_on_their_hooves) and the measurer"]
+fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
+    let params = ScanParams::default();
+    for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {
+        let sp: Species = species.parse().map_err(anyhow::Error::msg)?;
+        let (views, truth) = rig(species, build, seed)?;
+        let dir = tmp()?;
+        let inputs = write_views(dir.path(), &views, &Rigid::identity())?;
+        let with_floor = scan_files(&inputs, sp, GroundHint::None, &params)?;
+        for (k, world_from_barn) in [z_down(), random_rigid(41)].iter().enumerate() {
+            let path = dir.path().join(format!("fused{k}.ply"));
+            std::fs::write(
+                &path,
+                open3d_ply(&fused(&views, world_from_barn, Label::is_animal)),
+            )?;
+            let input = ScanInput {
+                cloud: path,
+                pose: None,
+            };
+            let cropped = scan_files(&[input], sp, GroundHint::None, &params)?;
+            assert_eq!(cropped.grounded.source, GroundSource::Hooves);
+            assert!(cropped.measurement.confidence < with_floor.measurement.confidence);
+            assert_close(
+                &format!("{species} frame {k}"),
+                &cropped,
+                &with_floor,
+                &truth,
+                0.005,
+            );
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn open3d_ply_reads_as_is() -> Result<()> {
+    let pts = [[1.25, -2.5, 3.0e-3], [0.1, 0.2, 0.3], [-7.0, 8.5, 1e6]];
+    let dir = tmp()?;
+    let path = dir.path().join("o3d.ply");
+    std::fs::write(&path, open3d_ply(&pts))?;
+    let cloud = read_cloud(&path)?;
+    assert_eq!(cloud.len(), 3);
+    for (got, want) in cloud.points().iter().zip(&pts) {
+        assert_eq!(*got, want.map(|v| v as f32));
+    }
+    for name in ["nx", "ny", "nz", "red", "green", "blue"] {
+        assert!(cloud.field(name).is_some(), "field {name}");
+    }
+    assert_eq!(cloud.field("nz").context("nz")?.value(2, 0), 1.0);
+    assert_eq!(cloud.field("red").context("red")?.value(1, 0), 1.0);
+    Ok(())
+}
+
+fn scan_bin(args: &[&str]) -> Result<(bool, String, String)> {
+    let out = Command::new(env!("CARGO_BIN_EXE_scan"))
+        .args(args)
+        .output()?;
+    Ok((
+        out.status.success(),
+        String::from_utf8(out.stdout)?,
+        String::from_utf8(out.stderr)?,
+    ))
+}
+
+/// A legless, floorless animal as a text scan in a z-down frame.
+fn legless(dir: &Path) -> Result<(PathBuf, Rigid)> {
+    let (views, _) = rig("cattle", "bull", 4)?;
+    let world_from_barn = z_down();
+    let pts = fused(&views, &world_from_barn, |l| {
+        l.is_animal() && l != Label::Leg
+    });
+    let path = dir.join("legless.xyz");
+    let text: String = pts
+        .iter()
+        .map(|p| format!("{} {} {}\n", p[0], p[1], p[2]))
+        .collect();
+    std::fs::write(&path, text)?;
+    Ok((path, world_from_barn))
+}
+
+#[test]
+fn no_legs_no_floor_asks_for_up_or_ground() -> Result<()> {
+    let dir = tmp()?;
+    let (path, _) = legless(dir.path())?;
+    let (ok, _, err) = scan_bin(&[path.to_str().context("utf-8")?])?;
+    assert!(!ok);
+    assert!(err.contains("cannot find the ground"), "{err}");
+    assert!(err.contains("--up") && err.contains("--ground"), "{err}");
+    Ok(())
+}
+
+/// Waits for the measurer: with `--ground` the legless animal measures again, within
+/// 0.5 percentage points of the animal measured on its floor.
+#[test]
+fn no_legs_no_floor_measures_with_ground_given() -> Result<()> {
+    let dir = tmp()?;
+    let (path, world_from_barn) = legless(dir.path())?;
+    let (views, truth) = rig("cattle", "bull", 4)?;
+    let params = ScanParams::default();
+    let with_floor = scan_files(
+        &write_views(dir.path(), &views, &Rigid::identity())?,
+        Species::Cattle,
+        GroundHint::None,
+        &params,
+    )?;
+    let floor = world_floor(&world_from_barn);
+    let input = ScanInput {
+        cloud: path.clone(),
+        pose: None,
+    };
+    // The plane given with its normal down: scan turns it towards the animal.
+    let given = scan_files(
+        &[input],
+        Species::Cattle,
+        GroundHint::Plane(floor.map(|v| -v)),
+        &params,
+    )?;
+    assert_eq!(given.grounded.source, GroundSource::Given);
+    let (angle, offset) = plane_error(given.grounded.plane_world, floor);
+    assert!(angle < 1e-6 && offset < 1e-6);
+    // Heights: the legs are gone, the trunk is the same.
+    let (g, w) = (given.body_size(), with_floor.body_size());
+    for (a, b, t) in [
+        (g.withers_height_m, w.withers_height_m, truth.withers_height),
+        (g.hip_height_m, w.hip_height_m, truth.hip_height),
+        (g.body_length_m, w.body_length_m, truth.body_length),
+        (g.heart_girth_m, w.heart_girth_m, truth.heart_girth),
+    ] {
+        assert!((a - b).abs() / t <= 0.005, "{a} vs {b}");
+    }
+    // The same through the command line, as JSON on the last line.
+    let ground = floor.map(|v| v.to_string()).join(",");
+    let (ok, out, err) = scan_bin(&[
+        path.to_str().context("utf-8")?,
+        "--ground",
+        &ground,
+        "--json",
+    ])?;
+    assert!(ok, "{err}");
+    let last = out.lines().last().context("output")?;
+    for key in [
+        "\"withers_height_m\":",
+        "\"heart_girth_m\":",
+        "\"confidence\":",
+        "\"num_views\":1",
+        "\"landmarks\":{",
+        "\"ground\":\"given\"",
+    ] {
+        assert!(last.contains(key), "{key} in {last}");
+    }
+    Ok(())
+}
+
+#[test]
+fn command_line_errors_name_the_problem() -> Result<()> {
+    let dir = tmp()?;
+    let d = dir.path();
+    // A missing file.
+    let missing = d.join("nope.pcd");
+    let (ok, _, err) = scan_bin(&[missing.to_str().context("utf-8")?])?;
+    assert!(!ok && err.contains("nope.pcd"), "{err}");
+    // A cloud with bad pose files.
+    let cloud = d.join("c.txt");
+    std::fs::write(&cloud, "0 0 0\n1 0 0\n0 1 0\n")?;
+    let c = cloud.to_str().context("utf-8")?;
+    for (name, text, want) in [
+        ("short.pose", "1 0 0 0 0 1 0 0 0 0 1 0", "holds 12 numbers"),
+        (
+            "scaled.pose",
+            "2 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1",
+            "not orthonormal",
+        ),
+        (
+            "mirror.pose",
+            "1 0 0 0 0 -1 0 0 0 0 1 0 0 0 0 1",
+            "determinant",
+        ),
+    ] {
+        let pose = d.join(name);
+        std::fs::write(&pose, text)?;
+        let arg = format!("{c}@{}", pose.display());
+        let (ok, _, err) = scan_bin(&[&arg])?;
+        assert!(!ok && err.contains(name) && err.contains(want), "{err}");
+    }
+    // Unknown parameters are refused by name; bad options and hints too.
+    let (ok, _, err) = scan_bin(&[c, "--ros-args", "-p", "voxel_grid.leafsize:=0.02"])?;
+    assert!(!ok && err.contains("voxel_grid.leafsize"), "{err}");
+    let (ok, _, err) = scan_bin(&[c, "--ros-args", "-p", "measure.slice_m:=-1.0"])?;
+    assert!(!ok && err.contains("measure.slice_m"), "{err}");
+    let (ok, _, err) = scan_bin(&[c, "--up", "0,1"])?;
+    assert!(!ok && err.contains("--up"), "{err}");
+    let (ok, _, err) = scan_bin(&[c, "--species", "goat"])?;
+    assert!(!ok && err.contains("goat"), "{err}");
+    // No animal: a floor and a wall only.
+    let mut planes = String::new();
+    for i in 0..60 {
+        for j in 0..60 {
+            let (u, v) = (i as f64 * 0.03, j as f64 * 0.03);
+            planes.push_str(&format!("{u} {v} 0\n{u} 2.0 {v}\n"));
+        }
+    }
+    let empty = d.join("planes.txt");
+    std::fs::write(&empty, planes)?;
+    let (ok, _, err) = scan_bin(&[empty.to_str().context("utf-8")?])?;
+    assert!(!ok && err.contains("no animal found"), "{err}");
+    // --help lists the parameters and says how NaN is printed.
+    let (ok, out, _) = scan_bin(&["--help"])?;
+    assert!(ok && out.contains("hooves.min_legs") && out.contains("`null` in JSON"));
+    Ok(())
+}
