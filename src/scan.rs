@@ -25,13 +25,15 @@
 //!    the animal, so it is never the ground.
 //! 2. **Hooves** (issue 15: clouds whose floor another tool has cropped away). When no
 //!    candidate carries the animal, the whole filtered cloud is clustered again and the
-//!    animal's legs are looked for along each of its six signed principal axes: the
-//!    points in the lowest `hooves.slab` of the animal's extent along the axis are
-//!    clustered, and a cluster reaching from the bottom of the slab to at least half its
-//!    height is a leg. The axis with the most legs (at least `hooves.min_legs`) is
-//!    "down"; the lowest point of each leg is a hoof and the standing plane is the plane
-//!    through the hooves (refined twice with the plane's own normal). The measurement's
-//!    confidence is multiplied by `hooves.confidence`.
+//!    animal's legs are looked for along directions within 40° of the plane across its
+//!    long axis (on a subsample): the points in the lowest `hooves.slab` of the
+//!    animal's extent along the direction are clustered, and a narrow cluster reaching
+//!    from near the bottom of the slab up a good part of it is a leg. The lowest point
+//!    of each leg is a hoof and the standing plane is the plane through the hooves
+//!    (refined with the plane's own normal); it is kept only with at least
+//!    `hooves.min_legs` legs and the animal above it. The measurement's confidence is
+//!    multiplied by `hooves.confidence`. Not yet reliable: on fused rig clouds with
+//!    flying pixels it often finds no legs, and `scan` then asks for `--up`/`--ground`.
 //! 3. **Given.** `--ground a,b,c,d` is the ground plane in the world frame (its normal is
 //!    turned towards the animal, whichever sign it was given with). `--up x,y,z` is the up
 //!    direction: a floor is looked for with its normal within 10° of it (`floor` when
