@@ -2,7 +2,8 @@
 //! recorder, the player and `topic echo` handle.
 
 use super::{
-    from_cdr, to_cdr, yaml, BodySize, CdrError, ModelCoefficients, PointCloud2, RosMessage,
+    from_cdr, to_cdr, yaml, BodySize, CdrError, MarkerArray, ModelCoefficients, PointCloud2,
+    RosMessage,
 };
 
 /// One decoded message of a known type.
@@ -11,6 +12,7 @@ pub enum AnyMessage {
     PointCloud2(PointCloud2),
     BodySize(BodySize),
     ModelCoefficients(ModelCoefficients),
+    MarkerArray(MarkerArray),
 }
 
 /// The type names [`AnyMessage`] can hold.
@@ -18,6 +20,7 @@ pub const KNOWN_TYPES: &[&str] = &[
     PointCloud2::TYPE_NAME,
     BodySize::TYPE_NAME,
     ModelCoefficients::TYPE_NAME,
+    MarkerArray::TYPE_NAME,
 ];
 
 /// `pkg/Type` or `pkg/msg/Type` as `pkg/msg/Type`.
@@ -37,6 +40,7 @@ impl AnyMessage {
             PointCloud2::TYPE_NAME => from_cdr(payload).map(AnyMessage::PointCloud2),
             BodySize::TYPE_NAME => from_cdr(payload).map(AnyMessage::BodySize),
             ModelCoefficients::TYPE_NAME => from_cdr(payload).map(AnyMessage::ModelCoefficients),
+            MarkerArray::TYPE_NAME => from_cdr(payload).map(AnyMessage::MarkerArray),
             _ => return None,
         })
     }
@@ -46,6 +50,7 @@ impl AnyMessage {
             AnyMessage::PointCloud2(_) => PointCloud2::TYPE_NAME,
             AnyMessage::BodySize(_) => BodySize::TYPE_NAME,
             AnyMessage::ModelCoefficients(_) => ModelCoefficients::TYPE_NAME,
+            AnyMessage::MarkerArray(_) => MarkerArray::TYPE_NAME,
         }
     }
 
@@ -54,6 +59,7 @@ impl AnyMessage {
             AnyMessage::PointCloud2(m) => to_cdr(m),
             AnyMessage::BodySize(m) => to_cdr(m),
             AnyMessage::ModelCoefficients(m) => to_cdr(m),
+            AnyMessage::MarkerArray(m) => to_cdr(m),
         }
     }
 
@@ -63,6 +69,7 @@ impl AnyMessage {
             AnyMessage::PointCloud2(m) => yaml::point_cloud2_summary(m),
             AnyMessage::BodySize(m) => yaml::body_size(m),
             AnyMessage::ModelCoefficients(m) => yaml::model_coefficients(m),
+            AnyMessage::MarkerArray(m) => yaml::marker_array(m),
         }
     }
 
@@ -72,6 +79,13 @@ impl AnyMessage {
             AnyMessage::PointCloud2(m) => m.header.stamp.to_ns(),
             AnyMessage::BodySize(m) => m.header.stamp.to_ns(),
             AnyMessage::ModelCoefficients(m) => m.header.stamp.to_ns(),
+            // A MarkerArray has no header of its own: its newest marker's stamp.
+            AnyMessage::MarkerArray(m) => m
+                .markers
+                .iter()
+                .map(|k| k.header.stamp.to_ns())
+                .max()
+                .unwrap_or(0),
         }
     }
 }
@@ -88,6 +102,9 @@ mod tests {
             AnyMessage::ModelCoefficients(ModelCoefficients {
                 values: vec![0.0, 0.0, 1.0, 0.5],
                 ..ModelCoefficients::default()
+            }),
+            AnyMessage::MarkerArray(MarkerArray {
+                markers: vec![super::super::Marker::default()],
             }),
         ];
         for m in msgs {

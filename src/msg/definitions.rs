@@ -89,6 +89,154 @@ std_msgs/Header header
 float32[] values
 ";
 
+/// `builtin_interfaces/msg/Duration`.
+pub const DURATION: &str = "\
+# A span of time: seconds (any int32) plus nanoseconds in [0, 1e9).
+int32 sec
+uint32 nanosec
+";
+
+/// `geometry_msgs/msg/Point`.
+pub const POINT: &str = "\
+# A position in free space.
+float64 x
+float64 y
+float64 z
+";
+
+/// `geometry_msgs/msg/Quaternion` (with its default values: the identity).
+pub const QUATERNION: &str = "\
+# An orientation in free space as a quaternion.
+
+float64 x 0
+float64 y 0
+float64 z 0
+float64 w 1
+";
+
+/// `geometry_msgs/msg/Pose`.
+pub const POSE: &str = "\
+# A pose in free space: a position and an orientation.
+
+Point position
+Quaternion orientation
+";
+
+/// `geometry_msgs/msg/Vector3`.
+pub const VECTOR3: &str = "\
+# A vector in free space (anchored at the origin; only rotations apply to it).
+
+float64 x
+float64 y
+float64 z
+";
+
+/// `std_msgs/msg/ColorRGBA`.
+pub const COLOR_RGBA: &str = "\
+float32 r
+float32 g
+float32 b
+float32 a
+";
+
+/// `sensor_msgs/msg/CompressedImage`.
+pub const COMPRESSED_IMAGE: &str = "\
+# A compressed image.
+
+std_msgs/Header header # acquisition time; frame of the camera's optical centre
+
+string format                # how data is compressed (e.g. \"bgr8; jpeg compressed bgr8\")
+
+uint8[] data                 # compressed image buffer
+";
+
+/// `visualization_msgs/msg/UVCoordinate`.
+pub const UV_COORDINATE: &str = "\
+# A pixel's place in a 2D texture as ratios of its width and height, in [0, 1].
+float32 u
+float32 v
+";
+
+/// `visualization_msgs/msg/MeshFile`.
+pub const MESH_FILE: &str = "\
+# A mesh file sent in the message.
+
+# The file name (for debugging, and its extension selects the parser).
+string filename
+
+# The file's raw bytes.
+uint8[] data
+";
+
+/// `visualization_msgs/msg/Marker` (ROS 2 Jazzy).
+pub const MARKER: &str = "\
+# A shape for RViz or Foxglove to draw.
+
+int32 ARROW=0
+int32 CUBE=1
+int32 SPHERE=2
+int32 CYLINDER=3
+int32 LINE_STRIP=4
+int32 LINE_LIST=5
+int32 CUBE_LIST=6
+int32 SPHERE_LIST=7
+int32 POINTS=8
+int32 TEXT_VIEW_FACING=9
+int32 MESH_RESOURCE=10
+int32 TRIANGLE_LIST=11
+int32 ARROW_STRIP=12
+
+int32 ADD=0
+int32 MODIFY=0
+int32 DELETE=2
+int32 DELETEALL=3
+
+# Timestamp and frame.
+std_msgs/Header header
+# Namespace; with id, the marker's unique name.
+string ns
+# Object id within the namespace.
+int32 id
+# Type of object (the constants above).
+int32 type
+# 0 add/modify, 2 delete (ns and id), 3 delete all (of ns if given).
+int32 action
+# Pose in header.frame_id.
+geometry_msgs/Pose pose
+# Scale; 1,1,1 is the default size (usually 1 m).
+geometry_msgs/Vector3 scale
+# Colour, channels in [0, 1].
+std_msgs/ColorRGBA color
+# How long the object lasts before it is deleted; 0 is forever.
+builtin_interfaces/Duration lifetime
+# Retransform into its frame every timestep.
+bool frame_locked
+
+# For the types that use them (POINTS, LINE_STRIP, ARROW_STRIP, ...).
+geometry_msgs/Point[] points
+# Empty, or one colour per point.
+std_msgs/ColorRGBA[] colors
+
+# Texture: a resource URI, or \"embedded://name\" for the image in texture.
+string texture_resource
+sensor_msgs/CompressedImage texture
+# Each vertex's place in the texture, in [0, 1].
+UVCoordinate[] uv_coordinates
+
+# Text markers only.
+string text
+
+# MESH_RESOURCE markers only: a resource URI, or \"embedded://name\" for mesh_file.
+string mesh_resource
+MeshFile mesh_file
+bool mesh_use_embedded_materials
+";
+
+/// `visualization_msgs/msg/MarkerArray`.
+pub const MARKER_ARRAY: &str = "\
+Marker[] markers
+";
+
 /// `livestock_perception/msg/BodySize`, from `msg/BodySize.msg`.
 pub const BODY_SIZE: &str = include_str!("../../msg/BodySize.msg");
 
@@ -100,4 +248,15 @@ pub const ALL: &[(&str, &str)] = &[
     ("sensor_msgs/msg/PointCloud2", POINT_CLOUD2),
     ("pcl_msgs/msg/ModelCoefficients", MODEL_COEFFICIENTS),
     ("livestock_perception/msg/BodySize", BODY_SIZE),
+    ("builtin_interfaces/msg/Duration", DURATION),
+    ("geometry_msgs/msg/Point", POINT),
+    ("geometry_msgs/msg/Quaternion", QUATERNION),
+    ("geometry_msgs/msg/Pose", POSE),
+    ("geometry_msgs/msg/Vector3", VECTOR3),
+    ("std_msgs/msg/ColorRGBA", COLOR_RGBA),
+    ("sensor_msgs/msg/CompressedImage", COMPRESSED_IMAGE),
+    ("visualization_msgs/msg/UVCoordinate", UV_COORDINATE),
+    ("visualization_msgs/msg/MeshFile", MESH_FILE),
+    ("visualization_msgs/msg/Marker", MARKER),
+    ("visualization_msgs/msg/MarkerArray", MARKER_ARRAY),
 ];

@@ -313,6 +313,21 @@ fn every_mirror_matches_its_definition() {
         ..ModelCoefficients::default()
     });
     check(&BodySize::default());
+    check(&Duration::default());
+    check(&Pose::default());
+    check(&ColorRGBA::default());
+    check(&CompressedImage::default());
+    check(&MeshFile::default());
+    let marker = Marker {
+        points: vec![Point::default()],
+        colors: vec![ColorRGBA::default()],
+        uv_coordinates: vec![UVCoordinate::default()],
+        ..Marker::default()
+    };
+    check(&marker);
+    check(&MarkerArray {
+        markers: vec![marker],
+    });
 }
 
 #[test]

@@ -5,12 +5,15 @@
 //! in a `.msg` are not on the wire and have no field here. A test checks every mirror
 //! against its definition.
 //!
+//! [`Marker`] and [`MarkerArray`] (with the geometry types they use) are in [`marker`].
+//!
 //! [`PointCloud2`] is the wire struct; the working type is [`crate::cloud::Cloud`], and
 //! [`point_cloud2`] converts between them (also straight from and to CDR bytes, which
 //! skips one copy of the point data).
 
 pub mod any;
 pub mod definitions;
+pub mod marker;
 pub mod point_cloud2;
 pub mod schema;
 pub mod yaml;
@@ -20,6 +23,11 @@ mod mirror_tests;
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use thiserror::Error;
+
+pub use marker::{
+    ColorRGBA, CompressedImage, Duration, Marker, MarkerArray, MeshFile, Point, Pose, Quaternion,
+    UVCoordinate, Vector3,
+};
 
 /// A ROS message type this crate can send, receive and store.
 pub trait RosMessage: Serialize + DeserializeOwned {
@@ -398,5 +406,152 @@ mod tests {
         assert_eq!(back.withers_height_m, 1.42);
         assert!(back.hip_height_m.is_nan());
         assert_eq!(back.animal_id, "cow-17");
+    }
+
+    impl Cdr {
+        fn i32(&mut self, v: i32) {
+            self.align(4);
+            self.0.extend(v.to_le_bytes());
+        }
+        fn bool(&mut self, v: bool) {
+            self.0.push(u8::from(v));
+        }
+        fn bytes(&mut self, b: &[u8]) {
+            self.u32(b.len() as u32);
+            self.0.extend(b);
+        }
+    }
+
+    #[test]
+    fn marker_array_golden_bytes() {
+        let header = Header {
+            stamp: Time { sec: 7, nanosec: 9 },
+            frame_id: "ground".into(),
+        };
+        let marker = Marker {
+            header: header.clone(),
+            ns: "girth".into(),
+            id: 3,
+            type_: Marker::LINE_STRIP,
+            action: Marker::ADD,
+            pose: Pose {
+                position: Point {
+                    x: 0.5,
+                    y: -1.0,
+                    z: 2.0,
+                },
+                orientation: Quaternion::default(),
+            },
+            scale: Vector3 {
+                x: 0.01,
+                y: 0.0,
+                z: 0.0,
+            },
+            color: ColorRGBA::new(1.0, 0.5, 0.25, 1.0),
+            lifetime: Duration {
+                sec: 2,
+                nanosec: 500,
+            },
+            frame_locked: true,
+            points: vec![
+                Point {
+                    x: 1.0,
+                    y: 2.0,
+                    z: 3.0,
+                },
+                Point::default(),
+            ],
+            colors: vec![ColorRGBA::new(0.0, 1.0, 0.0, 1.0)],
+            texture_resource: "t".into(),
+            texture: CompressedImage {
+                header,
+                format: "png".into(),
+                data: vec![1, 2, 3],
+            },
+            uv_coordinates: vec![UVCoordinate { u: 0.25, v: 0.75 }],
+            text: "hi".into(),
+            mesh_resource: String::new(),
+            mesh_file: MeshFile {
+                filename: "m.stl".into(),
+                data: vec![9],
+            },
+            mesh_use_embedded_materials: true,
+        };
+        let msg = MarkerArray {
+            markers: vec![marker, Marker::default()],
+        };
+        let mut want = Cdr(CDR_LE_HEADER.to_vec());
+        let header = |w: &mut Cdr, sec: u32, nanosec: u32, frame: &str| {
+            w.u32(sec);
+            w.u32(nanosec);
+            w.string(frame);
+        };
+        want.u32(2);
+        // First marker.
+        header(&mut want, 7, 9, "ground");
+        want.string("girth");
+        want.i32(3);
+        want.i32(4);
+        want.i32(0);
+        for v in [0.5, -1.0, 2.0, 0.0, 0.0, 0.0, 1.0, 0.01, 0.0, 0.0] {
+            want.f64(v);
+        }
+        for v in [1.0, 0.5, 0.25, 1.0] {
+            want.f32(v);
+        }
+        want.i32(2);
+        want.u32(500);
+        want.bool(true);
+        want.u32(2);
+        for v in [1.0, 2.0, 3.0, 0.0, 0.0, 0.0] {
+            want.f64(v);
+        }
+        want.u32(1);
+        for v in [0.0, 1.0, 0.0, 1.0] {
+            want.f32(v);
+        }
+        want.string("t");
+        header(&mut want, 7, 9, "ground");
+        want.string("png");
+        want.bytes(&[1, 2, 3]);
+        want.u32(1);
+        want.f32(0.25);
+        want.f32(0.75);
+        want.string("hi");
+        want.string("");
+        want.string("m.stl");
+        want.bytes(&[9]);
+        want.bool(true);
+        // Second marker: every default (identity orientation, empty sequences).
+        header(&mut want, 0, 0, "");
+        want.string("");
+        for _ in 0..3 {
+            want.i32(0);
+        }
+        for v in [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0] {
+            want.f64(v);
+        }
+        for _ in 0..4 {
+            want.f32(0.0);
+        }
+        want.i32(0);
+        want.u32(0);
+        want.bool(false);
+        want.u32(0);
+        want.u32(0);
+        want.string("");
+        header(&mut want, 0, 0, "");
+        want.string("");
+        want.bytes(&[]);
+        want.u32(0);
+        want.string("");
+        want.string("");
+        want.string("");
+        want.bytes(&[]);
+        want.bool(false);
+        let got = to_cdr(&msg).expect("encodes");
+        assert_eq!(got, want.0);
+        let back: MarkerArray = from_cdr(&got).expect("decodes");
+        assert_eq!(back, msg);
     }
 }

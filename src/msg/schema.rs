@@ -179,6 +179,35 @@ mod tests {
     }
 
     #[test]
+    fn marker_array_schema_has_every_dependency_once() {
+        let schema = ros2msg_schema("visualization_msgs/msg/MarkerArray").expect("known");
+        let msgs: Vec<&str> = schema.lines().filter(|l| l.starts_with("MSG: ")).collect();
+        assert_eq!(
+            msgs,
+            [
+                "MSG: visualization_msgs/Marker",
+                "MSG: std_msgs/Header",
+                "MSG: builtin_interfaces/Time",
+                "MSG: geometry_msgs/Pose",
+                "MSG: geometry_msgs/Point",
+                "MSG: geometry_msgs/Quaternion",
+                "MSG: geometry_msgs/Vector3",
+                "MSG: std_msgs/ColorRGBA",
+                "MSG: builtin_interfaces/Duration",
+                "MSG: sensor_msgs/CompressedImage",
+                "MSG: visualization_msgs/UVCoordinate",
+                "MSG: visualization_msgs/MeshFile",
+            ]
+        );
+        // Constants and default values are not fields.
+        let marker = parse_fields("m", definitions::MARKER).expect("parses");
+        assert_eq!(marker.len(), 19);
+        let q = parse_fields("q", definitions::QUATERNION).expect("parses");
+        let names: Vec<&str> = q.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(names, ["x", "y", "z", "w"]);
+    }
+
+    #[test]
     fn unknown_types_are_named() {
         assert_eq!(
             ros2msg_schema("foo/msg/Bar"),

@@ -1,7 +1,7 @@
 //! Messages as YAML, the way `ros2 topic echo` prints them. A PointCloud2 is printed as
 //! a summary (layout and point count) instead of its data bytes.
 
-use super::{BodySize, Header, ModelCoefficients, PointCloud2};
+use super::{BodySize, ColorRGBA, Header, Marker, MarkerArray, ModelCoefficients, PointCloud2};
 use std::fmt::Write;
 
 /// A float as Python's repr prints it (`1.0`, `0.03`, `.nan`, `.inf`).
@@ -78,6 +78,186 @@ pub fn model_coefficients(m: &ModelCoefficients) -> String {
     out
 }
 
+/// A YAML value in block style, for nested messages.
+enum Y {
+    S(String),
+    M(Vec<(&'static str, Y)>),
+    L(Vec<Y>),
+}
+
+fn write_map(out: &mut String, fields: &[(&'static str, Y)], pad: usize) {
+    for (k, v) in fields {
+        let p = " ".repeat(pad);
+        match v {
+            Y::S(s) => {
+                let _ = writeln!(out, "{p}{k}: {s}");
+            }
+            Y::M(f) => {
+                let _ = writeln!(out, "{p}{k}:");
+                write_map(out, f, pad + 2);
+            }
+            Y::L(items) if items.is_empty() => {
+                let _ = writeln!(out, "{p}{k}: []");
+            }
+            Y::L(items) => {
+                let _ = writeln!(out, "{p}{k}:");
+                for item in items {
+                    write_item(out, item, pad);
+                }
+            }
+        }
+    }
+}
+
+fn write_item(out: &mut String, item: &Y, pad: usize) {
+    let p = " ".repeat(pad);
+    match item {
+        Y::S(s) => {
+            let _ = writeln!(out, "{p}- {s}");
+        }
+        Y::M(f) => {
+            let mut block = String::new();
+            write_map(&mut block, f, pad + 2);
+            out.push_str(&p);
+            out.push_str("- ");
+            out.push_str(block.get(pad + 2..).unwrap_or(""));
+        }
+        Y::L(items) => {
+            for i in items {
+                write_item(out, i, pad + 2);
+            }
+        }
+    }
+}
+
+fn y_header(h: &Header) -> Y {
+    Y::M(vec![
+        (
+            "stamp",
+            Y::M(vec![
+                ("sec", Y::S(h.stamp.sec.to_string())),
+                ("nanosec", Y::S(h.stamp.nanosec.to_string())),
+            ]),
+        ),
+        ("frame_id", Y::S(string(&h.frame_id))),
+    ])
+}
+
+fn y_f64s(names: [&'static str; 3], v: [f64; 3]) -> Y {
+    Y::M(names.into_iter().zip(v).map(|(n, x)| (n, Y::S(float(x)))).collect())
+}
+
+fn y_color(c: &ColorRGBA) -> Y {
+    Y::M(
+        [("r", c.r), ("g", c.g), ("b", c.b), ("a", c.a)]
+            .into_iter()
+            .map(|(n, x)| (n, Y::S(float(f64::from(x)))))
+            .collect(),
+    )
+}
+
+fn y_bytes(b: &[u8]) -> Y {
+    if b.is_empty() {
+        Y::L(Vec::new())
+    } else {
+        Y::S(format!("'<{} bytes>'", b.len()))
+    }
+}
+
+fn y_marker(m: &Marker) -> Y {
+    let s = |v: String| Y::S(v);
+    let xyz = ["x", "y", "z"];
+    let p = &m.pose;
+    let q = &p.orientation;
+    Y::M(vec![
+        ("header", y_header(&m.header)),
+        ("ns", s(string(&m.ns))),
+        ("id", s(m.id.to_string())),
+        ("type", s(m.type_.to_string())),
+        ("action", s(m.action.to_string())),
+        (
+            "pose",
+            Y::M(vec![
+                (
+                    "position",
+                    y_f64s(xyz, [p.position.x, p.position.y, p.position.z]),
+                ),
+                (
+                    "orientation",
+                    Y::M(
+                        [("x", q.x), ("y", q.y), ("z", q.z), ("w", q.w)]
+                            .into_iter()
+                            .map(|(n, v)| (n, Y::S(float(v))))
+                            .collect(),
+                    ),
+                ),
+            ]),
+        ),
+        ("scale", y_f64s(xyz, [m.scale.x, m.scale.y, m.scale.z])),
+        ("color", y_color(&m.color)),
+        (
+            "lifetime",
+            Y::M(vec![
+                ("sec", s(m.lifetime.sec.to_string())),
+                ("nanosec", s(m.lifetime.nanosec.to_string())),
+            ]),
+        ),
+        ("frame_locked", s(m.frame_locked.to_string())),
+        (
+            "points",
+            Y::L(m.points.iter().map(|p| y_f64s(xyz, [p.x, p.y, p.z])).collect()),
+        ),
+        ("colors", Y::L(m.colors.iter().map(y_color).collect())),
+        ("texture_resource", s(string(&m.texture_resource))),
+        (
+            "texture",
+            Y::M(vec![
+                ("header", y_header(&m.texture.header)),
+                ("format", s(string(&m.texture.format))),
+                ("data", y_bytes(&m.texture.data)),
+            ]),
+        ),
+        (
+            "uv_coordinates",
+            Y::L(
+                m.uv_coordinates
+                    .iter()
+                    .map(|c| {
+                        Y::M(vec![
+                            ("u", s(float(f64::from(c.u)))),
+                            ("v", s(float(f64::from(c.v)))),
+                        ])
+                    })
+                    .collect(),
+            ),
+        ),
+        ("text", s(string(&m.text))),
+        ("mesh_resource", s(string(&m.mesh_resource))),
+        (
+            "mesh_file",
+            Y::M(vec![
+                ("filename", s(string(&m.mesh_file.filename))),
+                ("data", y_bytes(&m.mesh_file.data)),
+            ]),
+        ),
+        (
+            "mesh_use_embedded_materials",
+            s(m.mesh_use_embedded_materials.to_string()),
+        ),
+    ])
+}
+
+/// A MarkerArray as `ros2 topic echo` prints it (texture and mesh bytes as their length).
+pub fn marker_array(m: &MarkerArray) -> String {
+    let mut out = String::new();
+    write_map(
+        &mut out,
+        &[("markers", Y::L(m.markers.iter().map(y_marker).collect()))],
+        0,
+    );
+    out
+}
+
 /// The layout of a PointCloud2 and how many points it holds, without the data bytes.
 pub fn point_cloud2_summary(m: &PointCloud2) -> String {
     let mut out = String::new();
@@ -122,6 +302,42 @@ mod tests {
         assert_eq!(string("true"), "'true'");
         assert_eq!(string("it's"), "'it''s'");
         assert_eq!(string("42"), "'42'");
+    }
+
+    #[test]
+    fn marker_array_prints_as_block_yaml() {
+        let m = MarkerArray {
+            markers: vec![Marker {
+                ns: "girth".into(),
+                id: 2,
+                type_: Marker::LINE_STRIP,
+                points: vec![
+                    crate::msg::Point {
+                        x: 1.0,
+                        y: 2.5,
+                        z: 0.0,
+                    },
+                    crate::msg::Point::default(),
+                ],
+                text: "heart girth: 1.95 m".into(),
+                ..Marker::default()
+            }],
+        };
+        let text = marker_array(&m);
+        assert!(
+            text.starts_with("markers:\n- header:\n    stamp:\n      sec: 0\n"),
+            "{text}"
+        );
+        assert!(text.contains("\n  ns: girth\n  id: 2\n  type: 4\n"), "{text}");
+        assert!(
+            text.contains("\n  points:\n  - x: 1.0\n    y: 2.5\n    z: 0.0\n  - x: 0.0\n"),
+            "{text}"
+        );
+        assert!(text.contains("\n      w: 1.0\n"), "{text}");
+        assert!(text.contains("\n  colors: []\n"), "{text}");
+        assert!(text.contains("\n  text: 'heart girth: 1.95 m'\n"), "{text}");
+        assert!(text.ends_with("  mesh_use_embedded_materials: false\n"), "{text}");
+        assert_eq!(marker_array(&MarkerArray::default()), "markers: []\n");
     }
 
     #[test]

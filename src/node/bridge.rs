@@ -11,7 +11,7 @@ use super::log::Logger;
 use super::{qos, Shutdown};
 use crate::bag::{bag_info, BagReader, BagWriteOptions, BagWriter, Qos, TopicHandle};
 use crate::msg::any::{canonical, is_known, AnyMessage};
-use crate::msg::{BodySize, ModelCoefficients, PointCloud2, RosMessage};
+use crate::msg::{BodySize, MarkerArray, ModelCoefficients, PointCloud2, RosMessage};
 use anyhow::{anyhow, bail, Result};
 use ros2_client::Subscription;
 use std::collections::BTreeMap;
@@ -152,6 +152,7 @@ pub enum AnySubscription {
     PointCloud2(Subscription<PointCloud2>),
     BodySize(Subscription<BodySize>),
     ModelCoefficients(Subscription<ModelCoefficients>),
+    MarkerArray(Subscription<MarkerArray>),
 }
 
 impl AnySubscription {
@@ -174,6 +175,9 @@ impl AnySubscription {
                 ModelCoefficients::TYPE_NAME,
                 q,
             )?),
+            MarkerArray::TYPE_NAME => {
+                AnySubscription::MarkerArray(dds.subscription(topic, MarkerArray::TYPE_NAME, q)?)
+            }
             other => bail!("cannot subscribe to {topic}: type {other} is not one this tool knows"),
         })
     }
@@ -193,6 +197,10 @@ impl AnySubscription {
                 .take()
                 .map_err(e)?
                 .map(|(m, _)| AnyMessage::ModelCoefficients(m)),
+            AnySubscription::MarkerArray(s) => s
+                .take()
+                .map_err(e)?
+                .map(|(m, _)| AnyMessage::MarkerArray(m)),
         })
     }
 
@@ -201,6 +209,7 @@ impl AnySubscription {
             AnySubscription::PointCloud2(s) => Waiter::new(s),
             AnySubscription::BodySize(s) => Waiter::new(s),
             AnySubscription::ModelCoefficients(s) => Waiter::new(s),
+            AnySubscription::MarkerArray(s) => Waiter::new(s),
         }
     }
 }
