@@ -7,7 +7,9 @@
 //! - [`io`]: cloud files (PCD, PLY, plain-text x y z);
 //! - [`bag`]: rosbag2-compatible MCAP bags, streamed;
 //! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
-//!   shared by the stages and the node runtime without tying the stages to it.
+//!   shared by the stages and the node runtime without tying the stages to it;
+//! - [`track`], [`markers`]: the measurer node's transport-free parts (an animal over
+//!   frames as one track with a robust combined estimate; a measurement as RViz markers).
 
 pub mod bag;
 pub mod camera;
@@ -15,9 +17,11 @@ pub mod cloud;
 pub mod filter;
 pub mod io;
 pub mod launch;
+pub mod markers;
 pub mod measure;
 pub mod msg;
 pub mod node;
 pub mod params;
 pub mod segment;
 pub mod species;
+pub mod track;

@@ -144,7 +144,13 @@ fn y_header(h: &Header) -> Y {
 }
 
 fn y_f64s(names: [&'static str; 3], v: [f64; 3]) -> Y {
-    Y::M(names.into_iter().zip(v).map(|(n, x)| (n, Y::S(float(x)))).collect())
+    Y::M(
+        names
+            .into_iter()
+            .zip(v)
+            .map(|(n, x)| (n, Y::S(float(x))))
+            .collect(),
+    )
 }
 
 fn y_color(c: &ColorRGBA) -> Y {
@@ -205,7 +211,12 @@ fn y_marker(m: &Marker) -> Y {
         ("frame_locked", s(m.frame_locked.to_string())),
         (
             "points",
-            Y::L(m.points.iter().map(|p| y_f64s(xyz, [p.x, p.y, p.z])).collect()),
+            Y::L(
+                m.points
+                    .iter()
+                    .map(|p| y_f64s(xyz, [p.x, p.y, p.z]))
+                    .collect(),
+            ),
         ),
         ("colors", Y::L(m.colors.iter().map(y_color).collect())),
         ("texture_resource", s(string(&m.texture_resource))),
@@ -328,7 +339,10 @@ mod tests {
             text.starts_with("markers:\n- header:\n    stamp:\n      sec: 0\n"),
             "{text}"
         );
-        assert!(text.contains("\n  ns: girth\n  id: 2\n  type: 4\n"), "{text}");
+        assert!(
+            text.contains("\n  ns: girth\n  id: 2\n  type: 4\n"),
+            "{text}"
+        );
         assert!(
             text.contains("\n  points:\n  - x: 1.0\n    y: 2.5\n    z: 0.0\n  - x: 0.0\n"),
             "{text}"
@@ -336,7 +350,10 @@ mod tests {
         assert!(text.contains("\n      w: 1.0\n"), "{text}");
         assert!(text.contains("\n  colors: []\n"), "{text}");
         assert!(text.contains("\n  text: 'heart girth: 1.95 m'\n"), "{text}");
-        assert!(text.ends_with("  mesh_use_embedded_materials: false\n"), "{text}");
+        assert!(
+            text.ends_with("  mesh_use_embedded_materials: false\n"),
+            "{text}"
+        );
         assert_eq!(marker_array(&MarkerArray::default()), "markers: []\n");
     }
 

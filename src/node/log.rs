@@ -3,7 +3,7 @@
 //! A line looks like rcutils' default: `[INFO] [1765432100.123456789] [barn.filter]: text`.
 
 use super::args::LogLevel;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Where a log line goes besides stderr (the DDS `/rosout` publisher).
@@ -93,4 +93,21 @@ impl Logger {
     pub fn error(&self, text: impl AsRef<str>) {
         self.log(LogLevel::Error, text.as_ref());
     }
+}
+
+static PROCESS_LOGGER: OnceLock<Logger> = OnceLock::new();
+
+/// Makes `log` the logger of the node this process runs (the runtime does this at
+/// start-up, before the node's worker is built); later calls change nothing.
+pub fn set_process_logger(log: Logger) {
+    let _ = PROCESS_LOGGER.set(log);
+}
+
+/// The logger of the node this process runs, for a worker that logs by itself (a rate
+/// limited summary, say); before start-up, an INFO logger to stderr named after the
+/// program.
+pub fn process_logger() -> Logger {
+    PROCESS_LOGGER
+        .get_or_init(|| Logger::new("/livestock_perception", LogLevel::Info, true))
+        .clone()
 }

@@ -523,6 +523,7 @@ fn run_main(info: NodeInfo, run: impl FnOnce(&Setup) -> Result<(), String>) -> E
             return ExitCode::FAILURE;
         }
     };
+    log::set_process_logger(setup.log.clone());
     match run(&setup) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
