@@ -2,7 +2,9 @@
 # frames on /barn/camera/points (and the simulator's ground truth on
 # /barn/truth/body_size); the filter crops, cleans and voxelizes them onto
 # /barn/points_filtered; the segmenter finds the ground and the clusters and publishes
-# /barn/clusters (ground-aligned frame) and /barn/ground_plane.
+# /barn/clusters (ground-aligned frame) and /barn/ground_plane; the measurer measures
+# the largest cluster (until the classifier and stitcher exist) and publishes
+# /barn/body_size (one track per animal) and /barn/body_size/markers.
 #
 #   ros2 launch livestock_perception barn.launch.yaml frames:=100
 #   launch launch_configs/barn.launch.yaml frames:=100        (without ROS installed)
@@ -13,6 +15,10 @@ launch:
     name: "frames"
     default: "0"
     description: "frames camera_driver publishes before it exits (0: until stopped)"
+- arg:
+    name: "species"
+    default: "cattle"
+    description: "the animal in the simulated scene and the one measured: cattle or sheep"
 - arg:
     name: "rate_hz"
     default: "10.0"
@@ -29,6 +35,7 @@ launch:
     param:
     - {name: "frames", value: "$(var frames)"}
     - {name: "rate_hz", value: "$(var rate_hz)"}
+    - {name: "species", value: "$(var species)"}
 
 - node:
     pkg: "livestock_perception"
@@ -46,3 +53,17 @@ launch:
     name: "segmenter"
     namespace: "/barn"
     output: "screen"
+
+- node:
+    pkg: "livestock_perception"
+    exec: "measurer"
+    name: "measurer"
+    namespace: "/barn"
+    output: "screen"
+    remap:
+    # Until the classifier and stitcher exist: the segmenter's clusters, label 0 (the
+    # largest) measured.
+    - {from: "animal/model", to: "clusters"}
+    param:
+    - {name: "input.label", value: "0"}
+    - {name: "species", value: "$(var species)"}
