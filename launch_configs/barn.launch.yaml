@@ -16,13 +16,13 @@ launch:
     default: "0"
     description: "frames camera_driver publishes before it exits (0: until stopped)"
 - arg:
-    name: "species"
-    default: "cattle"
-    description: "the animal in the simulated scene and the one measured: cattle or sheep"
-- arg:
     name: "rate_hz"
     default: "10.0"
     description: "frames per second camera_driver publishes"
+- arg:
+    name: "species"
+    default: "cattle"
+    description: "the animal in the simulated scene and the one measured: cattle or sheep"
 
 - node:
     pkg: "livestock_perception"
@@ -36,6 +36,10 @@ launch:
     - {name: "frames", value: "$(var frames)"}
     - {name: "rate_hz", value: "$(var rate_hz)"}
     - {name: "species", value: "$(var species)"}
+    # Tilted 15 degrees down, as a tripod camera is aimed at the animal: the floor under
+    # it then lies within the filter's crop (1.5-3.0 m), so the segmenter finds the
+    # ground (level, the floor only appears beyond 2.9 m).
+    - {name: "camera.pitch_deg", value: "15.0"}
 
 - node:
     pkg: "livestock_perception"

@@ -233,7 +233,7 @@ fn dry_run_of_barn_shows_each_nodes_argv() {
         vec![
             (
                 "camera_driver".to_string(),
-                "--ros-args -r __node:=camera_driver -r __ns:=/barn -p frames:=0 -p rate_hz:=10.0"
+                "--ros-args -r __node:=camera_driver -r __ns:=/barn -p frames:=0 -p rate_hz:=10.0 -p species:=cattle -p camera.pitch_deg:=15.0"
                     .to_string()
             ),
             (
@@ -243,6 +243,10 @@ fn dry_run_of_barn_shows_each_nodes_argv() {
             (
                 "segmenter".to_string(),
                 "--ros-args -r __node:=segmenter -r __ns:=/barn".to_string()
+            ),
+            (
+                "measurer".to_string(),
+                "--ros-args -r __node:=measurer -r __ns:=/barn -p input.label:=0 -p species:=cattle -r animal/model:=clusters".to_string()
             ),
         ]
     );
@@ -281,7 +285,7 @@ fn dry_run_with_launch_arguments() {
         first,
         Some((
             "camera_driver".to_string(),
-            "--ros-args -r __node:=camera_driver -r __ns:=/barn -p frames:=25 -p rate_hz:=2.5"
+            "--ros-args -r __node:=camera_driver -r __ns:=/barn -p frames:=25 -p rate_hz:=2.5 -p species:=cattle -p camera.pitch_deg:=15.0"
                 .to_string()
         ))
     );
@@ -377,7 +381,7 @@ fn launch_file_errors_are_one_line_with_status_2() {
     let out = output(launch().arg(barn()).args(["--dry-run", "frame:=1"]));
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains(
-        "unknown launch argument `frame` on the command line (this file declares: frames, rate_hz)"
+        "unknown launch argument `frame` on the command line (this file declares: frames, rate_hz, species)"
     ));
 }
 

@@ -62,6 +62,9 @@ fn chain(dir: &Path, frames: u32) -> (PathBuf, PathBuf) {
             "rate_hz:=10.0",
             "-p",
             "seed:=11",
+            // As the barn launch aims it: the floor within the filter's crop.
+            "-p",
+            "camera.pitch_deg:=15.0",
         ],
     );
     run_ok(FILTER, &["--input", &p(&camera), "--output", &p(&filtered)]);
