@@ -11,6 +11,7 @@
 //! - [`track`], [`markers`]: the measurer node's transport-free parts (an animal over
 //!   frames as one track with a robust combined estimate; a measurement as RViz markers).
 
+pub mod accuracy;
 pub mod bag;
 pub mod camera;
 pub mod cloud;
