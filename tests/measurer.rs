@@ -332,7 +332,8 @@ fn bad_parameters_exit_non_zero_naming_them() {
         ("markers.lifetime_s", ".nan"),
         ("track.max_jump_m", "0.0"),
         ("track.max_frames", "0"),
-        ("measure.slice_m", "0.0"),
+        ("measure.band_m", "0.0"),
+        ("measure.withers_window", "[0.2, 0.1]"),
         ("weight.cattle_divisor", "-1.0"),
         ("species", "3"),
     ] {
