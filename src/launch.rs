@@ -2794,7 +2794,7 @@ launch:
                 (
                     "camera_driver",
                     "camera_driver",
-                    "--ros-args -r __node:=camera_driver -r __ns:=/barn -p frames:=0 -p rate_hz:=10.0".to_string()
+                    "--ros-args -r __node:=camera_driver -r __ns:=/barn -p frames:=0 -p rate_hz:=10.0 -p species:=cattle -p camera.pitch_deg:=15.0".to_string()
                 ),
                 (
                     "filter",
@@ -2806,10 +2806,15 @@ launch:
                     "segmenter",
                     "--ros-args -r __node:=segmenter -r __ns:=/barn".to_string()
                 ),
+                (
+                    "measurer",
+                    "measurer",
+                    "--ros-args -r __node:=measurer -r __ns:=/barn -p input.label:=0 -p species:=cattle -r animal/model:=clusters".to_string()
+                ),
             ]
         );
         let args = declared_args(&file).expect("declares");
         let names: Vec<&str> = args.iter().map(|a| a.name.as_str()).collect();
-        assert_eq!(names, vec!["frames", "rate_hz"]);
+        assert_eq!(names, vec!["frames", "rate_hz", "species"]);
     }
 }
