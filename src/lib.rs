@@ -9,6 +9,8 @@
 //! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
 //!   shared by the stages and the node runtime without tying the stages to it;
 //! - [`scan`]: the whole chain in-process on scan files, the ground found.
+//! - [`track`], [`markers`]: the measurer node's transport-free parts (an animal over
+//!   frames as one track with a robust combined estimate; a measurement as RViz markers).
 
 pub mod accuracy;
 pub mod bag;
@@ -18,6 +20,7 @@ pub mod cloud;
 pub mod filter;
 pub mod io;
 pub mod launch;
+pub mod markers;
 pub mod measure;
 pub mod msg;
 pub mod node;
@@ -25,3 +28,4 @@ pub mod params;
 pub mod scan;
 pub mod segment;
 pub mod species;
+pub mod track;
