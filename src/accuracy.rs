@@ -210,7 +210,7 @@ pub fn fit_correction(range_scale: f64, targets: &str) -> Result<RangeCorrection
     let mut config = SimConfig::new(Species::Cattle);
     config.calibration = true;
     config.sensor.range_scale = range_scale;
-    config.seed = 0x00ca_1b;
+    config.seed = 0xca1b;
     let sim = Simulator::new(config);
     let frames: Vec<Cloud> = (0..2)
         .map(|i| {

@@ -74,7 +74,7 @@ pub fn principal(xy: &[[f64; 2]], min_ratio: f64) -> Result<Principal, MeasureEr
         hi - lo
     };
     let (length_m, width_m) = (along(major), along(minor));
-    if !(length_m > min_ratio * width_m) {
+    if length_m.partial_cmp(&(min_ratio * width_m)) != Some(std::cmp::Ordering::Greater) {
         return Err(MeasureError::NoAxis { length_m, width_m });
     }
     Ok(Principal {

@@ -83,7 +83,7 @@ struct Frame {
 }
 
 impl Frame {
-    fn to_body(&self, p: &P3) -> Sz {
+    fn to_body(self, p: &P3) -> Sz {
         let (dx, dy) = (p[0] - self.centre[0], p[1] - self.centre[1]);
         [
             dx * self.forward[0] + dy * self.forward[1],
@@ -92,7 +92,7 @@ impl Frame {
         ]
     }
 
-    fn to_ground(&self, b: &Sz) -> P3 {
+    fn to_ground(self, b: &Sz) -> P3 {
         [
             self.centre[0] + b[0] * self.forward[0] + b[1] * self.left[0],
             self.centre[1] + b[0] * self.forward[1] + b[1] * self.left[1],

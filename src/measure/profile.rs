@@ -107,7 +107,7 @@ pub fn leg_columns(points: &[Sz], height_m: f64) -> Vec<Column> {
             }
         })
         .collect();
-    columns.sort_by(|a, b| b.points.cmp(&a.points));
+    columns.sort_by_key(|c| std::cmp::Reverse(c.points));
     columns
 }
 
