@@ -392,7 +392,11 @@ impl Default for ScanParams {
             max_planes: 3,
             min_plane_spread_m: 0.2,
             contact_m: 0.1,
-            cluster: ClusterParams::default(),
+            // No upper size: a dense scan's animal may be any size.
+            cluster: ClusterParams {
+                max_size: usize::MAX,
+                ..ClusterParams::default()
+            },
             min_thickness: 0.08,
             hoof_slab: 0.25,
             min_legs: 3,
