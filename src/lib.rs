@@ -18,6 +18,7 @@ pub mod calibrate;
 pub mod camera;
 pub mod cloud;
 pub mod filter;
+pub mod geometry;
 pub mod io;
 pub mod launch;
 pub mod markers;

@@ -153,41 +153,7 @@ pub fn cross_section(
 
 /// Perimeter of the convex hull of 2-D points (Andrew's monotone chain).
 pub fn hull_perimeter(points: &[[f64; 2]]) -> f64 {
-    let mut p: Vec<[f64; 2]> = points.to_vec();
-    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
-    p.dedup();
-    if p.len() < 2 {
-        return 0.0;
-    }
-    let cross = |o: &[f64; 2], a: &[f64; 2], b: &[f64; 2]| {
-        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    };
-    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
-            Box::new(p.iter())
-        } else {
-            Box::new(p.iter().rev())
-        };
-        for q in iter {
-            while hull.len() >= start + 2
-                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0
-            {
-                hull.pop();
-            }
-            hull.push(*q);
-        }
-        // The last point of each chain starts the other.
-        hull.pop();
-    }
-    let n = hull.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (hull[i], hull[(i + 1) % n]);
-            (a[0] - b[0]).hypot(a[1] - b[1])
-        })
-        .sum()
+    crate::geometry::convex_hull(points).0
 }
 
 /// Ramanujan's second approximation of the perimeter of an ellipse with semi-axes `a`,

@@ -1,0 +1,41 @@
+//! Plane geometry shared by the simulator's truth and the measurer.
+
+/// Perimeter and vertices (counter-clockwise) of the convex hull of 2-D points.
+pub fn convex_hull(points: &[[f64; 2]]) -> (f64, Vec<[f64; 2]>) {
+    let mut p: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|q| q[0].is_finite() && q[1].is_finite())
+        .collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return (0.0, p);
+    }
+    let cross = |o: &[f64; 2], a: &[f64; 2], b: &[f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(p.len() + 1);
+    for q in p.iter() {
+        while hull.len() >= 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(*q);
+    }
+    let lower = hull.len() + 1;
+    for q in p.iter().rev().skip(1) {
+        while hull.len() >= lower && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(*q);
+    }
+    hull.pop();
+    let n = hull.len();
+    let perimeter = (0..n)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % n]);
+            (a[0] - b[0]).hypot(a[1] - b[1])
+        })
+        .sum();
+    (perimeter, hull)
+}
