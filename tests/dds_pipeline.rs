@@ -8,9 +8,10 @@ mod support;
 use livestock_perception::bag::{BagReader, ReadOptions};
 use livestock_perception::msg::BodySize;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use support::body_size_bag;
+use support::process::wait_exit;
 
 const CAMERA: &str = env!("CARGO_BIN_EXE_camera_driver");
 const FILTER: &str = env!("CARGO_BIN_EXE_filter");
@@ -38,27 +39,6 @@ fn run(exe: &str, args: &[&str]) {
         "{exe} {args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-}
-
-/// Waits for a child to exit, up to `limit`; kills it and fails the test past that.
-fn wait_exit(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let deadline = Instant::now() + limit;
-    loop {
-        if let Some(status) = child.try_wait().expect("wait works") {
-            return status;
-        }
-        if Instant::now() >= deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            let mut err = String::new();
-            if let Some(mut e) = child.stderr.take() {
-                use std::io::Read;
-                let _ = e.read_to_string(&mut err);
-            }
-            panic!("{what} did not finish within {limit:?}:\n{err}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 fn signal(child: &Child, sig: &str) {

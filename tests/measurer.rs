@@ -4,13 +4,17 @@
 //! node goes on; bad parameters named; and on DDS (its own ROS_DOMAIN_ID, bounded
 //! waits) `bag play` -> measurer -> `bag record` of BodySize and MarkerArray.
 
+#[path = "support/process.rs"]
+mod process;
+
 use livestock_perception::bag::{BagReader, BagWriter, ReadOptions};
 use livestock_perception::cloud::{Cloud, Field};
 use livestock_perception::msg::{from_cdr, BodySize, Marker, MarkerArray};
 use livestock_perception::node::qos;
+use process::{stderr_text, wait_exit};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::Duration;
 
 const MEASURER: &str = env!("CARGO_BIN_EXE_measurer");
 const CAMERA: &str = env!("CARGO_BIN_EXE_camera_driver");
@@ -375,27 +379,6 @@ fn spawn(exe: &str, args: &[&str], domain: &str) -> Child {
         .expect("binary starts")
 }
 
-/// Waits for a child to exit, up to `limit`; kills it and fails the test past that.
-fn wait_exit(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let deadline = Instant::now() + limit;
-    loop {
-        if let Some(status) = child.try_wait().expect("wait works") {
-            return status;
-        }
-        if Instant::now() >= deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            let mut err = String::new();
-            if let Some(mut e) = child.stderr.take() {
-                use std::io::Read;
-                let _ = e.read_to_string(&mut err);
-            }
-            panic!("{what} did not finish within {limit:?}:\n{err}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 /// SIGTERM, then waits (bounded) for a clean exit; returns the child's stderr.
 fn stop(mut child: Child) -> String {
     let status = Command::new("kill")
@@ -408,11 +391,7 @@ fn stop(mut child: Child) -> String {
         Duration::from_secs(15),
         "measurer after SIGTERM",
     );
-    let mut err = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        use std::io::Read;
-        let _ = e.read_to_string(&mut err);
-    }
+    let err = stderr_text(&mut child);
     assert!(exit.success(), "measurer exit {exit:?}: {err}");
     err
 }

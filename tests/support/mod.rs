@@ -1,5 +1,7 @@
 //! Fixtures shared by the integration tests.
 
+pub mod process;
+
 use livestock_perception::bag::BagWriter;
 use livestock_perception::msg::{BodySize, Header, Time};
 use livestock_perception::node::qos;
