@@ -15,7 +15,8 @@
 //!   `plane.axis` when one is given), and the ground is `z = 0`: a point's z is its height
 //!   above the ground, so heights downstream need no plane math;
 //! - **x** is the camera's optical axis (camera z, forward) projected onto the ground,
-//!   normalized (the camera's x axis projected, if the camera looks straight down);
+//!   normalized (the camera's x axis projected, if the camera looks within about 5° of
+//!   straight down or up, [`STRAIGHT_DOWN_SIN`]);
 //! - **y** = z × x (to the left, looking along x);
 //! - the **origin** is the foot of the camera's optical centre on the ground, so the
 //!   camera sits at `(0, 0, h)` with `h` its height above the ground.
@@ -133,12 +134,17 @@ pub struct Segmentation {
     pub ground_from_camera: Isometry3<f64>,
 }
 
+/// A camera whose optical axis is within this angle's sine of the ground normal "looks
+/// straight down" (or up): its projected axis would be noise, so the ground frame's x is
+/// its x axis projected instead (about 5 degrees).
+pub const STRAIGHT_DOWN_SIN: f64 = 0.087;
+
 /// The ground-aligned frame of a plane with unit normal `n` pointing up and offset `d`.
 pub fn ground_from_camera(plane: [f64; 4]) -> Isometry3<f64> {
     let z = Vector3::new(plane[0], plane[1], plane[2]).normalize();
     let project = |v: Vector3<f64>| v - z * z.dot(&v);
     let mut x = project(Vector3::z());
-    if x.norm() < 1e-6 {
+    if x.norm() < STRAIGHT_DOWN_SIN {
         x = project(Vector3::x());
     }
     let x = x.normalize();
@@ -504,6 +510,17 @@ mod tests {
         }
         pts.push([f32::NAN; 3]);
         Cloud::new(pts).with_header("camera_optical_frame", 17)
+    }
+
+    #[test]
+    fn a_camera_looking_nearly_straight_down_keeps_its_x_axis() {
+        // The optical axis 1 degree off the ground's downward normal: x is the camera's
+        // x axis on the ground, not the (noisy) projection of the optical axis.
+        let a = 1f64.to_radians();
+        let n = [0.0, a.sin(), -a.cos()];
+        let g = ground_from_camera([-n[0], -n[1], -n[2], 3.0]);
+        let x = g.rotation * Vector3::x();
+        assert!((x - Vector3::x()).norm() < 1e-9, "{x:?}");
     }
 
     #[test]
