@@ -9,6 +9,8 @@
 //! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
 //!   shared by the stages and the node runtime without tying the stages to it;
 //! - [`scan`]: the whole chain in-process on scan files, the ground found.
+//! - [`spatial`], [`normals`]: the shared kd-tree and PCA normals (classifier,
+//!   registration, mesher).
 //! - [`track`], [`markers`]: the measurer node's transport-free parts (an animal over
 //!   frames as one track with a robust combined estimate; a measurement as RViz markers).
 
@@ -25,8 +27,10 @@ pub mod markers;
 pub mod measure;
 pub mod msg;
 pub mod node;
+pub mod normals;
 pub mod params;
 pub mod scan;
 pub mod segment;
+pub mod spatial;
 pub mod species;
 pub mod track;

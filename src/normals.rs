@@ -1,0 +1,356 @@
+//! Surface normals by principal component analysis of each point's neighbourhood, as
+//! PCL's `NormalEstimation` computes them; one module for the classifier (VFH), the
+//! registration (point-to-plane ICP, MLS) and the mesher.
+//!
+//! For each point, its neighbours (the `k` nearest including itself, or every point within
+//! `radius`) give a covariance matrix (divided by the neighbour count). The eigenvector of
+//! the smallest eigenvalue is the normal, flipped so it points towards the viewpoint
+//! (`(viewpoint - p) . n >= 0`, PCL's `flipNormalTowardsViewpoint`), and the surface
+//! variation `l0 / (l0 + l1 + l2)` is the curvature. A point with fewer than three
+//! neighbours (or a non-finite point) gets NaN normal and curvature, as in PCL.
+//!
+//! Sums are taken in f64 around the neighbourhood's first point, so clouds far from the
+//! origin keep their precision.
+
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+use crate::cloud::{Cloud, CloudError, Field};
+use crate::spatial::PointTree;
+
+/// How a point's neighbourhood is chosen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NormalParams {
+    /// When above zero: the `k` nearest points including the point itself (PCL's
+    /// `setKSearch`); `radius` is then ignored.
+    pub k: usize,
+    /// When `k` is zero: every point within this distance, metres (PCL's
+    /// `setRadiusSearch`).
+    pub radius: f64,
+}
+
+impl Default for NormalParams {
+    /// A 3 cm radius: the voxel size the filter leaves, as `pcl_normal_estimation -radius
+    /// 0.03` is run in the cattle pipeline.
+    fn default() -> Self {
+        NormalParams { k: 0, radius: 0.03 }
+    }
+}
+
+/// A point's unit normal and surface variation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointNormal {
+    pub normal: [f32; 3],
+    pub curvature: f32,
+}
+
+impl PointNormal {
+    /// The value of a point whose neighbourhood was too small.
+    pub const NAN: PointNormal = PointNormal {
+        normal: [f32::NAN; 3],
+        curvature: f32::NAN,
+    };
+
+    /// True when the normal was found.
+    pub fn is_finite(&self) -> bool {
+        self.normal.iter().all(|c| c.is_finite()) && self.curvature.is_finite()
+    }
+}
+
+/// Why normals could not be estimated.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum NormalError {
+    /// Neither a neighbour count nor a positive finite radius was given.
+    #[error("normal estimation needs k > 0 or a positive finite radius (got k = {k}, radius = {radius})")]
+    NoNeighbourhood { k: usize, radius: f64 },
+    /// The viewpoint has a non-finite coordinate.
+    #[error("normal estimation viewpoint {0:?} is not finite")]
+    Viewpoint([f32; 3]),
+}
+
+/// The least-squares plane of a set of points, with the full principal axes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LocalPlane {
+    pub centroid: [f64; 3],
+    /// Unit eigenvector of the smallest eigenvalue (sign arbitrary).
+    pub normal: [f64; 3],
+    /// `eigenvalues[0] / (sum of eigenvalues)`; 0 for a perfect plane.
+    pub curvature: f64,
+    /// Eigenvalues of the covariance (divided by the point count), ascending.
+    pub eigenvalues: [f64; 3],
+    /// `eigenvectors[i]` is the unit eigenvector of `eigenvalues[i]`.
+    pub eigenvectors: [[f64; 3]; 3],
+}
+
+/// Fits the plane of `points[indices]` by PCA. `None` for fewer than three finite
+/// points.
+pub fn fit_plane(points: &[[f32; 3]], indices: &[usize]) -> Option<LocalPlane> {
+    let mut origin = None;
+    let mut n = 0usize;
+    let mut sum = Vector3::<f64>::zeros();
+    let mut outer = Matrix3::<f64>::zeros();
+    for &i in indices {
+        let p = points.get(i)?;
+        if !p.iter().all(|c| c.is_finite()) {
+            continue;
+        }
+        let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let o = *origin.get_or_insert(p);
+        let d = p - o;
+        sum += d;
+        outer += d * d.transpose();
+        n += 1;
+    }
+    let origin = origin?;
+    if n < 3 {
+        return None;
+    }
+    let count = n as f64;
+    let mean = sum / count;
+    let covariance = outer / count - mean * mean.transpose();
+    let eigen = SymmetricEigen::new(covariance);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+    let eigenvalues = order.map(|i| eigen.eigenvalues[i].max(0.0));
+    let eigenvectors = order.map(|i| {
+        let v = eigen.eigenvectors.column(i);
+        [v[0], v[1], v[2]]
+    });
+    let total: f64 = eigenvalues.iter().sum();
+    let curvature = if total > 0.0 {
+        eigenvalues[0] / total
+    } else {
+        0.0
+    };
+    let centroid = origin + mean;
+    Some(LocalPlane {
+        centroid: [centroid.x, centroid.y, centroid.z],
+        normal: eigenvectors[0],
+        curvature,
+        eigenvalues,
+        eigenvectors,
+    })
+}
+
+/// `normal`, or its negation, whichever points from `point` towards `viewpoint`.
+pub fn flip_towards_viewpoint(point: [f32; 3], normal: [f32; 3], viewpoint: [f32; 3]) -> [f32; 3] {
+    let dot: f32 = (0..3).map(|a| (viewpoint[a] - point[a]) * normal[a]).sum();
+    if dot < 0.0 {
+        normal.map(|c| -c)
+    } else {
+        normal
+    }
+}
+
+/// Normals of every point (see the module docs), building the kd-tree.
+pub fn estimate_normals(
+    points: &[[f32; 3]],
+    params: &NormalParams,
+    viewpoint: [f32; 3],
+) -> Result<Vec<PointNormal>, NormalError> {
+    check(params, viewpoint)?;
+    let tree = PointTree::new(points);
+    estimate_normals_with_tree(points, &tree, params, viewpoint)
+}
+
+/// Normals of every point with a kd-tree already built over `points`.
+pub fn estimate_normals_with_tree(
+    points: &[[f32; 3]],
+    tree: &PointTree,
+    params: &NormalParams,
+    viewpoint: [f32; 3],
+) -> Result<Vec<PointNormal>, NormalError> {
+    check(params, viewpoint)?;
+    let mut neighbours = Vec::new();
+    Ok(points
+        .iter()
+        .map(|p| {
+            neighbours.clear();
+            if params.k > 0 {
+                neighbours.extend(tree.nearest_k(p, params.k).into_iter().map(|(i, _)| i));
+            } else {
+                neighbours.extend(
+                    tree.within_radius(p, params.radius as f32)
+                        .into_iter()
+                        .map(|(i, _)| i),
+                );
+            }
+            match fit_plane(points, &neighbours) {
+                Some(plane) => PointNormal {
+                    normal: flip_towards_viewpoint(*p, plane.normal.map(|c| c as f32), viewpoint),
+                    curvature: plane.curvature as f32,
+                },
+                None => PointNormal::NAN,
+            }
+        })
+        .collect())
+}
+
+fn check(params: &NormalParams, viewpoint: [f32; 3]) -> Result<(), NormalError> {
+    if params.k == 0 && !(params.radius.is_finite() && params.radius > 0.0) {
+        return Err(NormalError::NoNeighbourhood {
+            k: params.k,
+            radius: params.radius,
+        });
+    }
+    if !viewpoint.iter().all(|c| c.is_finite()) {
+        return Err(NormalError::Viewpoint(viewpoint));
+    }
+    Ok(())
+}
+
+/// The names PCL gives the normal fields of `PointNormal` clouds.
+pub const NORMAL_FIELDS: [&str; 4] = ["normal_x", "normal_y", "normal_z", "curvature"];
+
+/// Adds `normal_x`, `normal_y`, `normal_z` and `curvature` (float32) to `cloud`.
+pub fn add_normal_fields(cloud: &mut Cloud, normals: &[PointNormal]) -> Result<(), CloudError> {
+    for (slot, name) in NORMAL_FIELDS.iter().enumerate() {
+        let values: Vec<f32> = normals
+            .iter()
+            .map(|n| {
+                if slot < 3 {
+                    n.normal[slot]
+                } else {
+                    n.curvature
+                }
+            })
+            .collect();
+        cloud.add_field(Field::from_f32(*name, &values))?;
+    }
+    Ok(())
+}
+
+/// The normals a cloud carries in `normal_x`, `normal_y`, `normal_z` (and `curvature`,
+/// NaN when absent); `None` when a normal field is missing.
+pub fn normals_from_fields(cloud: &Cloud) -> Option<Vec<PointNormal>> {
+    let axis = |name: &str| cloud.field(name).map(|f| f.to_f32_vec());
+    let (x, y, z) = (axis("normal_x")?, axis("normal_y")?, axis("normal_z")?);
+    let curvature = axis("curvature").unwrap_or_else(|| vec![f32::NAN; x.len()]);
+    Some(
+        (0..x.len())
+            .map(|i| PointNormal {
+                normal: [x[i], y[i], z[i]],
+                curvature: curvature[i],
+            })
+            .collect(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sphere(n: usize, radius: f32) -> Vec<[f32; 3]> {
+        // A Fibonacci sphere: even spacing, no randomness.
+        let golden = std::f32::consts::PI * (3.0 - 5.0_f32.sqrt());
+        (0..n)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+                let r = (1.0 - z * z).sqrt();
+                let t = golden * i as f32;
+                [radius * r * t.cos(), radius * r * t.sin(), radius * z]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_sphere_seen_from_its_centre_has_inward_radial_normals() {
+        let points = sphere(20_000, 0.5);
+        for params in [
+            NormalParams { k: 20, radius: 0.0 },
+            NormalParams::default(),
+            NormalParams { k: 0, radius: 0.06 },
+        ] {
+            let normals = estimate_normals(&points, &params, [0.0; 3]).expect("valid params");
+            for (p, n) in points.iter().zip(&normals) {
+                assert!(n.is_finite(), "{params:?}");
+                let inward: f32 = (0..3).map(|a| -p[a] / 0.5 * n.normal[a]).sum();
+                assert!(inward > 0.999, "{params:?}: {inward}");
+                assert!(n.curvature >= 0.0 && n.curvature < 0.01);
+            }
+        }
+    }
+
+    #[test]
+    fn a_plane_far_from_the_origin_keeps_its_precision() {
+        let points: Vec<[f32; 3]> = (0..900)
+            .map(|i| {
+                [
+                    1000.0 + (i % 30) as f32 * 0.01,
+                    2000.0 + (i / 30) as f32 * 0.01,
+                    5.0,
+                ]
+            })
+            .collect();
+        let normals = estimate_normals(&points, &NormalParams { k: 9, radius: 0.0 }, [0.0; 3])
+            .expect("valid params");
+        for n in &normals {
+            assert!((n.normal[2] + 1.0).abs() < 1e-5, "{n:?}");
+            assert!(n.curvature.abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn isolated_and_non_finite_points_get_nan_and_bad_params_are_named() {
+        let points = vec![
+            [0.0, 0.0, 0.0],
+            [0.01, 0.0, 0.0],
+            [5.0, 5.0, 5.0],
+            [f32::NAN; 3],
+        ];
+        let normals =
+            estimate_normals(&points, &NormalParams::default(), [0.0; 3]).expect("valid params");
+        assert!(normals.iter().all(|n| !n.is_finite()));
+        let bad = NormalParams { k: 0, radius: 0.0 };
+        let err = estimate_normals(&points, &bad, [0.0; 3]).unwrap_err();
+        assert!(err
+            .to_string()
+            .contains("k > 0 or a positive finite radius"));
+        assert!(matches!(
+            estimate_normals(&points, &NormalParams::default(), [f32::NAN, 0.0, 0.0]),
+            Err(NormalError::Viewpoint(_))
+        ));
+        assert!(estimate_normals(&[], &NormalParams::default(), [0.0; 3])
+            .expect("empty is fine")
+            .is_empty());
+    }
+
+    #[test]
+    fn normal_fields_round_trip() {
+        let points = sphere(200, 1.0);
+        let normals = estimate_normals(&points, &NormalParams { k: 10, radius: 0.0 }, [0.0; 3])
+            .expect("valid params");
+        let mut cloud = Cloud::new(points);
+        add_normal_fields(&mut cloud, &normals).expect("fields fit");
+        assert_eq!(
+            normals_from_fields(&cloud).expect("fields present"),
+            normals
+        );
+        assert!(
+            add_normal_fields(&mut cloud, &normals).is_err(),
+            "duplicate fields refused"
+        );
+        assert!(normals_from_fields(&Cloud::new(vec![[0.0; 3]])).is_none());
+    }
+
+    #[test]
+    fn fit_plane_gives_sorted_axes() {
+        let points: Vec<[f32; 3]> = (0..100)
+            .map(|i| [(i % 10) as f32 * 0.3, (i / 10) as f32 * 0.1, 0.0])
+            .collect();
+        let all: Vec<usize> = (0..points.len()).collect();
+        let plane = fit_plane(&points, &all).expect("a plane");
+        assert!(plane.eigenvalues[0] <= plane.eigenvalues[1]);
+        assert!(plane.eigenvalues[1] <= plane.eigenvalues[2]);
+        assert!(plane.normal[2].abs() > 0.999_999);
+        assert!(
+            plane.eigenvectors[2][0].abs() > 0.999_999,
+            "longest axis along x"
+        );
+        assert!((plane.centroid[0] - 1.35).abs() < 1e-6);
+        assert!(fit_plane(&points, &[0, 1]).is_none());
+        assert!(
+            fit_plane(&points, &[0, 1, 100_000]).is_none(),
+            "index out of range"
+        );
+    }
+}
