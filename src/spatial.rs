@@ -105,8 +105,9 @@ impl PointTree {
             .collect()
     }
 
-    /// Every point within `radius` (inclusive) of `query`, nearest first, as (index,
-    /// squared distance), as PCL's `radiusSearch`.
+    /// Every point closer than `radius` to `query` (strictly: a point at exactly `radius`
+    /// is left out, as PCL's FLANN `radiusSearch` leaves it), nearest first, as (index,
+    /// squared distance).
     pub fn within_radius(&self, query: &[f32; 3], radius: f32) -> Vec<(usize, f32)> {
         let Some(tree) = self.tree.as_ref() else {
             return Vec::new();
@@ -114,10 +115,12 @@ impl PointTree {
         if !query.iter().all(|c| c.is_finite()) || radius.is_nan() || radius < 0.0 {
             return Vec::new();
         }
+        let radius_sq = radius * radius;
         tree.query(query)
-            .within::<SquaredEuclidean<f32>>(radius * radius)
+            .within::<SquaredEuclidean<f32>>(radius_sq)
             .execute()
             .into_iter()
+            .filter(|found| found.distance < radius_sq)
             .map(|found| (self.original(found.item), found.distance))
             .collect()
     }
@@ -179,7 +182,7 @@ mod tests {
             let r = tree.within_radius(q, 0.1);
             let want: Vec<usize> = expected
                 .iter()
-                .filter(|(_, d)| *d <= 0.01)
+                .filter(|(_, d)| *d < 0.1_f32 * 0.1)
                 .map(|(i, _)| *i)
                 .collect();
             let mut got: Vec<usize> = r.iter().map(|(i, _)| *i).collect();
@@ -206,7 +209,11 @@ mod tests {
         let same = vec![[1.0_f32, 2.0, 3.0]; 500];
         let tree = PointTree::new(&same);
         assert_eq!(tree.nearest_k(&[1.0, 2.0, 3.0], 40).len(), 40);
-        assert_eq!(tree.within_radius(&[1.0, 2.0, 3.0], 0.0).len(), 500);
+        assert!(
+            tree.within_radius(&[1.0, 2.0, 3.0], 0.0).is_empty(),
+            "strict"
+        );
+        assert_eq!(tree.within_radius(&[1.0, 2.0, 3.0], 1e-6).len(), 500);
         assert!(tree.within_radius(&[1.0, 2.0, 3.0], f32::NAN).is_empty());
     }
 }
