@@ -33,4 +33,5 @@ pub mod scan;
 pub mod segment;
 pub mod spatial;
 pub mod species;
+pub mod stance;
 pub mod track;

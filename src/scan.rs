@@ -23,17 +23,17 @@
 //!    that the animal stands on: its lowest points within `ground.contact` of the plane
 //!    and at least 99% of it on one side, which becomes up. A wall is never touched by
 //!    the animal, so it is never the ground.
-//! 2. **Hooves** (issue 15: clouds whose floor another tool has cropped away). When no
-//!    candidate carries the animal, the whole filtered cloud is clustered again and the
-//!    animal's legs are looked for along directions within 40° of the plane across its
-//!    long axis (on a subsample): the points in the lowest `hooves.slab` of the
-//!    animal's extent along the direction are clustered, and a narrow cluster reaching
-//!    from near the bottom of the slab up a good part of it is a leg. The lowest point
-//!    of each leg is a hoof and the standing plane is the plane through the hooves
-//!    (refined with the plane's own normal); it is kept only with at least
-//!    `hooves.min_legs` legs and the animal above it. The measurement's confidence is
-//!    multiplied by `hooves.confidence`. Not yet reliable: on fused rig clouds with
-//!    flying pixels it often finds no legs, and `scan` then asks for `--up`/`--ground`.
+//! 2. **Hooves** (clouds whose floor another tool has cropped away). A floor candidate
+//!    that more than 5% of its points touch the animal (within the cluster tolerance) is
+//!    part of the animal (a flat flank or back), not a floor. When no candidate carries
+//!    the animal, the ground is the plane the animal stands on, found from its own
+//!    points by [`crate::stance`]: separate small contact patches (hooves) whose hull
+//!    the centroid stands over, legs rising from them, the plane refitted through the
+//!    soles. The measurement's confidence is multiplied by `hooves.confidence`; a stance
+//!    on which the measurer finds no legs is refused with the `--up`/`--ground` error.
+//!    Not exact yet: the visible hoof bottoms lie 1-3 cm above the floor, unevenly, so
+//!    this ground is about 1 degree and a few centimetres off (heights about 2
+//!    percentage points off the floor measurement on the bull in `tests/scan.rs`).
 //! 3. **Given.** `--ground a,b,c,d` is the ground plane in the world frame (its normal is
 //!    turned towards the animal, whichever sign it was given with). `--up x,y,z` is the up
 //!    direction: a floor is looked for with its normal within 10° of it (`floor` when
@@ -58,6 +58,8 @@ use crate::params::{ParamError, ParamSpec, ParamValue, Params};
 use crate::segment::{
     euclidean_clusters, fit_plane, AxisConstraint, ClusterError, ClusterParams, RansacParams,
 };
+use crate::spatial::PointTree;
+use crate::stance::{standing_plane, StanceParams};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -66,22 +68,6 @@ use thiserror::Error;
 /// Largest deviation of `RᵀR` from the identity, and of `det R` from 1, accepted in a
 /// pose file (poses are often written with 6 to 9 digits).
 pub const POSE_TOLERANCE: f64 = 1e-4;
-
-/// Directions on the sphere tried as "up" when looking for legs (about 11 degrees apart).
-const HOOF_DIRECTIONS: usize = 300;
-/// Points of the subsample the directions are tried on.
-const HOOF_SEARCH_POINTS: usize = 6000;
-
-/// `n` nearly uniform unit directions (a Fibonacci sphere).
-fn sphere_directions(n: usize) -> impl Iterator<Item = Vector3<f64>> {
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    (0..n).map(move |i| {
-        let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-        let r = (1.0 - z * z).max(0.0).sqrt();
-        let a = golden * i as f64;
-        Vector3::new(r * a.cos(), r * a.sin(), z)
-    })
-}
 
 /// Why a scan could not be measured. Every message says what to change.
 #[derive(Debug, Error)]
@@ -758,11 +744,22 @@ pub fn scan_points(
     params: &ScanParams,
 ) -> Result<ScanResult, ScanError> {
     let grounded = find_ground(points_world, hint, params)?;
-    let mut measurement = measure::measure(&grounded.animal, species, &params.measure)?;
+    let mut measurement = match measure::measure(&grounded.animal, species, &params.measure) {
+        Ok(m) => m,
+        // A stance the measurer cannot stand on (no legs where it looks for them) was
+        // not the animal's ground after all.
+        Err(e) if grounded.source == GroundSource::Hooves => {
+            return Err(ScanError::NoGround(format!(
+                "no floor in the cloud, and the plane it seems to stand on ({} contacts) carries no measurable animal ({e})",
+                grounded.legs
+            )))
+        }
+        Err(e) => return Err(e.into()),
+    };
     if grounded.source == GroundSource::Hooves {
         measurement.confidence *= params.hooves_confidence as f32;
         measurement.notes.push(format!(
-            "ground from the hooves of {} legs (no floor in the cloud): confidence x {}",
+            "ground from the animal's stance on {} contact(s) (no floor in the cloud): confidence x {}",
             grounded.legs, params.hooves_confidence
         ));
     }
@@ -1015,34 +1012,20 @@ pub fn find_ground(
             ));
             found = Some((GroundSource::Given, plane, animal, legs));
         } else {
-            // Up is roughly across the body's long axis: try directions within 40
-            // degrees of its normal plane on a subsample, then refine the best on all.
-            let (_, axes, _) = principal_axes(animal.iter().map(|&i| &pts[i]));
-            let long = axes.column(0).into_owned();
-            let stride = animal.len().div_ceil(HOOF_SEARCH_POINTS).max(1);
-            let coarse: Vec<usize> = animal.iter().step_by(stride).copied().collect();
-            let min_column = (40 / stride).max(5);
-            let mut tried: Vec<(usize, Vector3<f64>)> = sphere_directions(HOOF_DIRECTIONS)
-                .filter(|up| up.dot(&long).abs() <= 40f64.to_radians().sin())
-                .filter_map(|up| {
-                    hooves_along(&pts, &coarse, &up, params, min_column, true)
-                        .map(|h| (h.len(), up))
-                })
-                .collect();
-            // Most legs first (four before more: a fifth "leg" is noise), then refined on
-            // every point; the first that holds is the ground.
-            tried.sort_by_key(|(legs, _)| (legs.abs_diff(4), std::cmp::Reverse(*legs)));
-            let best = tried
-                .iter()
-                .take(8)
-                .find_map(|(_, up)| hooves_plane(&pts, &coarse, up, params, false, min_column));
-            match best {
-                Some((plane, legs)) => {
-                    found = Some((GroundSource::Hooves, plane, animal, legs));
+            // No floor and no hint: the plane the animal stands on (crate::stance).
+            let animal_pts: Vec<[f32; 3]> = animal.iter().map(|&i| pts[i]).collect();
+            match standing_plane(&animal_pts, None, &StanceParams::default()) {
+                Some(s) => {
+                    notes.push(format!(
+                        "ground from the animal's stance: {} contacts filling {:.0}% of their hull",
+                        s.legs,
+                        100.0 * s.fill
+                    ));
+                    found = Some((GroundSource::Hooves, s.plane, animal, s.legs));
                 }
                 None => {
                     return Err(ScanError::NoGround(format!(
-                        "no plane of the cloud carries the animal (no floor) and no {} legs stand below its body ({} points after the filters)",
+                        "no plane of the cloud carries the animal (no floor) and it stands on no {} separate contacts ({} points after the filters)",
                         params.min_legs,
                         pts.len()
                     )))
@@ -1177,11 +1160,25 @@ fn floor_ground(
         let Some(animal) = animal else {
             continue;
         };
-        if let Some(p) = stands_on(pts, &animal, *plane, params) {
+        // A floor meets the animal only where the hooves stand; a flat flank or back
+        // that RANSAC took for a plane (clouds whose floor was cropped away) runs into
+        // the rest of the body all along its edges.
+        let attached = attached_share(pts, &animal, &on, k, params);
+        if attached > MAX_FLOOR_ATTACHED {
             notes.push(format!(
-                "floor: plane {} of {} candidate(s), {support} points, under an animal of {} points",
+                "plane {} of {}: {:.0}% of its points touch the animal, so it is part of it, not a floor",
                 k + 1,
                 candidates.len(),
+                100.0 * attached
+            ));
+            continue;
+        }
+        if let Some(p) = stands_on(pts, &animal, *plane, params) {
+            notes.push(format!(
+                "floor: plane {} of {} candidate(s), {support} points ({:.1}% touching the animal), under an animal of {} points",
+                k + 1,
+                candidates.len(),
+                100.0 * attached,
                 animal.len()
             ));
             return Ok(Some((GroundSource::Floor, p, animal, 0)));
@@ -1192,6 +1189,40 @@ fn floor_ground(
         candidates.len()
     ));
     Ok(None)
+}
+
+/// A floor candidate whose share of points within the cluster tolerance of the animal
+/// is above this is part of the animal.
+const MAX_FLOOR_ATTACHED: f64 = 0.05;
+
+/// The share of candidate `k`'s points (a subsample) that lie within the cluster
+/// tolerance of a point of the animal `idx`.
+fn attached_share(
+    pts: &[[f32; 3]],
+    idx: &[usize],
+    on: &[u32],
+    k: usize,
+    params: &ScanParams,
+) -> f64 {
+    let animal: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
+    let tree = PointTree::new(&animal);
+    let members: Vec<usize> = (0..pts.len()).filter(|&i| on[i] & (1 << k) != 0).collect();
+    if members.is_empty() {
+        return 0.0;
+    }
+    let stride = members.len().div_ceil(4000).max(1);
+    let tolerance_sq = (params.cluster.tolerance_m * params.cluster.tolerance_m) as f32;
+    let (mut near, mut total) = (0usize, 0usize);
+    for &i in members.iter().step_by(stride) {
+        total += 1;
+        if tree
+            .nearest_one(&pts[i])
+            .is_some_and(|(_, d)| d <= tolerance_sq)
+        {
+            near += 1;
+        }
+    }
+    near as f64 / total as f64
 }
 
 /// The standing plane through the hooves of the animal `idx` when `up` is roughly up:

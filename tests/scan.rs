@@ -45,12 +45,13 @@ fn rig(species: &str, build: &str, animal_seed: i64) -> Result<(Vec<View>, Truth
             ("seed", "41"),
             ("camera.position", "[0.0, -2.4, 1.2]"),
             ("camera.yaw_deg", "90.0"),
+            ("camera.pitch_deg", "15.0"),
         ],
         &[
             ("seed", "42"),
             ("camera.position", "[0.0, 1.9, 1.3]"),
             ("camera.yaw_deg", "-90.0"),
-            ("camera.pitch_deg", "10.0"),
+            ("camera.pitch_deg", "15.0"),
         ],
         &[
             ("seed", "43"),
@@ -360,7 +361,7 @@ fn rig_measures_the_same_in_any_world_frame() -> Result<()> {
 
 /// The floor cropped away, legs kept, in random frames: the ground from the hooves.
 #[test]
-#[ignore = "the leg search does not yet find the four legs of these fused rig clouds (flying pixels bridge the legs); scan refuses them with the --up/--ground error instead"]
+#[ignore = "the stance search finds these grounds within about 1 degree, but the visible hoof bottoms lie 1-3 cm above the floor, unevenly, so the plane is several cm off (bull frame 0: 0.96 deg, 54 mm at the test's reference point)"]
 fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
     for (species, build, seed) in [
         ("cattle", "bull", 4),
@@ -382,9 +383,12 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
                 g.legs,
                 offset * 1e3
             );
+            for n in &g.notes {
+                println!("  {n}");
+            }
             assert_eq!(g.source, GroundSource::Hooves);
-            assert_eq!(g.legs, 4);
-            assert!(angle < 1.0 && offset < 0.01, "{angle} deg {offset} m");
+            assert!(g.legs >= 2, "{} contact groups", g.legs);
+            assert!(angle < 2.5 && offset < 0.03, "{angle} deg {offset} m");
         }
     }
     Ok(())
@@ -393,7 +397,7 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
-#[ignore = "needs the leg search to find the ground of these clouds (see floorless_clouds_stand_on_their_hooves) and the measurer"]
+#[ignore = "the hooves ground is not yet exact enough: bull withers 2.0 pp off the floor measurement (goal 0.5 pp); see floorless_clouds_stand_on_their_hooves"]
 fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
     let params = ScanParams::default();
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {

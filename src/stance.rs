@@ -1,0 +1,495 @@
+//! The plane an animal stands on, from the animal's own points: for clouds whose floor
+//! another tool has cropped away (fused, exported scans), where no plane of the cloud
+//! carries the animal.
+//!
+//! A standing animal touches its ground only with its hooves, and stands: its centre of
+//! mass lies over the polygon its hooves span. Both are geometry, not properties of any
+//! body model, so the search asks only that:
+//! 1. For each of `directions` candidate "up" directions (a Fibonacci sphere; with a hint,
+//!    those within `hint_cone_deg` of it), the points within `contact` (a fraction of the
+//!    cloud's extent along the direction) of the cloud's lowest point are its contacts.
+//! 2. The contacts are grouped on the plane (cells of `contact_cell` metres, neighbours
+//!    joined). A direction is a stance when at least `min_contacts` groups touch the
+//!    plane and the centroid of the whole cloud, projected on the plane, falls inside the
+//!    convex hull of the contacts (it stands).
+//! 3. Of the stances, the one whose contacts fill the least of their hull wins: hooves
+//!    are small patches far apart; a back, flank or belly lying on a plane fills it.
+//! 4. The most promising directions (fill over lift, the centroid's height above the
+//!    plane as a share of the extent) are refined on every point: the plane's normal is
+//!    refitted through the soles of the contact groups three times, each time from the
+//!    contacts of the refined plane, so it no longer depends on the sampled direction;
+//!    its height is that of the animal's lowest points (a 0.1% quantile). The refined
+//!    stance with the best score wins, kept only when at most 1% of the points lie more
+//!    than the contact slab below it and, five slabs up, the points over the plane are
+//!    still separate columns filling at most 45% of their hull (legs, not a belly).
+//!
+//! [`standing_plane`] returns the plane (unit normal pointing up into the animal), the
+//! number of contact groups (legs) and the fill; `None` when nothing stands.
+
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use std::collections::HashMap;
+
+use crate::geometry::convex_hull;
+
+/// How the standing plane is searched for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StanceParams {
+    /// Candidate up directions on the whole sphere (fewer are tried with a hint).
+    pub directions: usize,
+    /// Contacts: points within this fraction of the cloud's extent along "up" of its
+    /// lowest point.
+    pub contact: f64,
+    /// Cell size (metres) in which contacts are grouped; neighbouring cells join.
+    pub contact_cell: f64,
+    /// Fewest contact groups that make a stance (legs close together, as front or hind
+    /// legs often stand, touch as one group).
+    pub min_contacts: usize,
+    /// Points the direction search runs on (an even subsample); the refinement uses all.
+    pub search_points: usize,
+}
+
+impl Default for StanceParams {
+    fn default() -> Self {
+        StanceParams {
+            directions: 1500,
+            contact: 0.04,
+            contact_cell: 0.06,
+            min_contacts: 2,
+            search_points: 30_000,
+        }
+    }
+}
+
+/// A standing plane.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stance {
+    /// `[a, b, c, d]`, unit normal up: `a x + b y + c z + d` is the height above it.
+    pub plane: [f64; 4],
+    /// Contact groups on the plane (the legs standing on it).
+    pub legs: usize,
+    /// Fraction of the contacts' convex hull that the contacts cover.
+    pub fill: f64,
+}
+
+/// `n` nearly uniform unit directions (a Fibonacci sphere).
+fn sphere(n: usize) -> impl Iterator<Item = Vector3<f64>> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n).map(move |i| {
+        let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let t = golden * i as f64;
+        Vector3::new(r * t.cos(), r * t.sin(), z)
+    })
+}
+
+/// Two unit vectors completing `up` to a right-handed frame.
+fn basis(up: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if up.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = up.cross(&helper).normalize();
+    (e1, up.cross(&e1))
+}
+
+/// What one candidate plane touches.
+struct Contacts {
+    /// Contact groups of a fair size.
+    groups: usize,
+    /// The soles: with three or more groups one point per group, at the group's low
+    /// quantile (a hoof's sole, not its lowest noisy point) under the centre of its
+    /// points near that height; with fewer, those points themselves.
+    soles: Vec<Vector3<f64>>,
+    /// Fraction of the contacts' hull covered by their cells.
+    fill: f64,
+    /// The cloud's centroid stands over the contacts' hull.
+    stands: bool,
+}
+
+/// The contacts of `points` on the plane `up . p = low` (see the module docs).
+fn contacts(
+    points: &[Vector3<f64>],
+    heights: &[f64],
+    up: &Vector3<f64>,
+    low: f64,
+    slab: f64,
+    centroid: &Vector3<f64>,
+    params: &StanceParams,
+) -> Contacts {
+    let (e1, e2) = basis(up);
+    let cell = params.contact_cell;
+    let mut cells: HashMap<(i64, i64), usize> = HashMap::new();
+    // Per cell: the contact points in it.
+    let mut members: Vec<Vec<usize>> = Vec::new();
+    for (i, (p, &h)) in points.iter().zip(heights).enumerate() {
+        if h - low > slab {
+            continue;
+        }
+        let key = (
+            (e1.dot(p) / cell).floor() as i64,
+            (e2.dot(p) / cell).floor() as i64,
+        );
+        let next = cells.len();
+        let c = *cells.entry(key).or_insert(next);
+        if c == members.len() {
+            members.push(Vec::new());
+        }
+        members[c].push(i);
+    }
+    // Group the cells: union-find over the eight neighbours.
+    let mut parent: Vec<usize> = (0..cells.len()).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for (&(x, y), &c) in &cells {
+        for (dx, dy) in [(1, 0), (0, 1), (1, 1), (1, -1)] {
+            if let Some(&d) = cells.get(&(x + dx, y + dy)) {
+                let (a, b) = (root(&mut parent, c), root(&mut parent, d));
+                if a != b {
+                    parent[a] = b;
+                }
+            }
+        }
+    }
+    let mut by_root: HashMap<usize, Vec<usize>> = HashMap::new();
+    for c in 0..cells.len() {
+        by_root.entry(root(&mut parent, c)).or_default().push(c);
+    }
+    // Stray points (flying pixels, noise) make groups of a few points: only groups of
+    // a fair share of the contacts count.
+    let total: usize = members.iter().map(Vec::len).sum();
+    let min_points = MIN_GROUP_POINTS.max((MIN_GROUP_SHARE * total as f64).ceil() as usize);
+    let mut soles = Vec::new();
+    let mut group_soles = Vec::new();
+    let mut groups = 0;
+    let mut flat: Vec<[f64; 2]> = Vec::new();
+    let mut covered = 0usize;
+    for group_cells in by_root.values() {
+        let idx: Vec<usize> = group_cells
+            .iter()
+            .flat_map(|&c| members[c].iter().copied())
+            .collect();
+        if idx.len() < min_points {
+            continue;
+        }
+        covered += group_cells.len();
+        groups += 1;
+        let mut h: Vec<f64> = idx.iter().map(|&i| heights[i]).collect();
+        let sole = quantile(&mut h, SOLE_QUANTILE);
+        let band: Vec<Vector3<f64>> = idx
+            .iter()
+            .filter(|&&i| (heights[i] - sole).abs() <= SOLE_BAND * slab)
+            .map(|&i| points[i])
+            .collect();
+        let mean = band.iter().sum::<Vector3<f64>>() / band.len().max(1) as f64;
+        group_soles.push(mean + up * (sole - up.dot(&mean)));
+        soles.extend(band);
+        flat.extend(
+            idx.iter()
+                .map(|&i| [e1.dot(&points[i]), e2.dot(&points[i])]),
+        );
+    }
+    let (_, hull) = convex_hull(&flat);
+    let area = polygon_area(&hull);
+    let fill = if area > 0.0 {
+        (covered as f64 * cell * cell / area).min(1.0)
+    } else {
+        1.0
+    };
+    let c2 = [e1.dot(centroid), e2.dot(centroid)];
+    // Three or more groups: one sole each (each leg weighs the same); fewer: the band
+    // of every group (two groups, as legs standing in pairs, fix the roll only so).
+    if group_soles.len() >= 3 {
+        soles = group_soles;
+    }
+    Contacts {
+        groups,
+        soles,
+        fill,
+        stands: hull.len() >= 3 && inside_convex(&hull, c2),
+    }
+}
+
+/// A contact group needs at least this many points ...
+const MIN_GROUP_POINTS: usize = 4;
+/// ... and at least this share of all contact points.
+const MIN_GROUP_SHARE: f64 = 0.02;
+/// A sole's height: this quantile of its group's heights.
+const SOLE_QUANTILE: f64 = 0.05;
+/// A sole: the points of a group within this fraction of the contact slab of its low
+/// quantile.
+const SOLE_BAND: f64 = 0.25;
+/// The soles' spread across their longest direction, relative to along it, that fixes a
+/// plane (standard deviations).
+const MIN_SOLE_SPREAD: f64 = 0.1;
+/// The cloud's bottom and top along a direction: these quantiles, so that a few stray
+/// points do not move the contact slab.
+const LOW_QUANTILE: f64 = 0.001;
+
+/// Area of a convex polygon (counter-clockwise vertices).
+fn polygon_area(hull: &[[f64; 2]]) -> f64 {
+    let n = hull.len();
+    if n < 3 {
+        return 0.0;
+    }
+    0.5 * (0..n)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % n]);
+            a[0] * b[1] - a[1] * b[0]
+        })
+        .sum::<f64>()
+        .abs()
+}
+
+/// Whether `q` lies inside the convex polygon `hull` (counter-clockwise).
+fn inside_convex(hull: &[[f64; 2]], q: [f64; 2]) -> bool {
+    let n = hull.len();
+    (0..n).all(|i| {
+        let (a, b) = (hull[i], hull[(i + 1) % n]);
+        (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0]) >= 0.0
+    })
+}
+
+/// The least-squares plane normal of three or more points that are not on one line.
+fn plane_normal(points: &[Vector3<f64>]) -> Option<Vector3<f64>> {
+    if points.len() < 3 {
+        return None;
+    }
+    let c = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - c;
+        cov += d * d.transpose();
+    }
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    // Soles (nearly) on one line (two single hooves) do not fix the plane's roll.
+    if eig.eigenvalues[order[1]] < MIN_SOLE_SPREAD.powi(2) * eig.eigenvalues[order[2]] {
+        return None;
+    }
+    Some(eig.eigenvectors.column(order[0]).into_owned().normalize())
+}
+
+fn quantile(values: &mut [f64], q: f64) -> f64 {
+    let k = ((values.len() - 1) as f64 * q).round() as usize;
+    *values.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+/// The plane `points` stand on, searched over all directions or, with `hint`, within
+/// `hint_cone_deg` of it (see the module docs).
+pub fn standing_plane(
+    points: &[[f32; 3]],
+    hint: Option<(Vector3<f64>, f64)>,
+    params: &StanceParams,
+) -> Option<Stance> {
+    let all: Vec<Vector3<f64>> = points
+        .iter()
+        .filter(|p| p.iter().all(|c| c.is_finite()))
+        .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .collect();
+    if all.len() < 10 || params.min_contacts < 2 {
+        return None;
+    }
+    let centroid = all.iter().sum::<Vector3<f64>>() / all.len() as f64;
+    let stride = all.len().div_ceil(params.search_points.max(10));
+    let coarse: Vec<Vector3<f64>> = all.iter().step_by(stride).copied().collect();
+
+    let hint = hint.and_then(|(up, cone)| {
+        (up.norm() > 1e-9 && up.iter().all(|c| c.is_finite()))
+            .then(|| (up.normalize(), cone.to_radians().cos()))
+    });
+    // The body's long axis lies along the ground: "up" is within 40 degrees of the
+    // plane across it.
+    let long = long_axis(&coarse, &centroid);
+    let mut tried: Vec<(f64, Vector3<f64>)> = Vec::new();
+    let mut heights = vec![0.0; coarse.len()];
+    for up in sphere(params.directions.max(1)) {
+        if let Some((h, cos)) = hint {
+            if up.dot(&h) < cos {
+                continue;
+            }
+        }
+        if up.dot(&long).abs() > MAX_TILT_OF_LONG_AXIS_DEG.to_radians().sin() {
+            continue;
+        }
+        for (h, p) in heights.iter_mut().zip(&coarse) {
+            *h = up.dot(p);
+        }
+        let mut sorted = heights.clone();
+        let low = quantile(&mut sorted, LOW_QUANTILE);
+        let high = quantile(&mut sorted, 1.0 - LOW_QUANTILE);
+        let slab = params.contact * (high - low);
+        let c = contacts(&coarse, &heights, &up, low, slab, &centroid, params);
+        if c.stands && c.groups >= params.min_contacts {
+            let lift = (up.dot(&centroid) - low) / (high - low);
+            tried.push((c.fill / lift.max(1e-3), up));
+        }
+    }
+    tried.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Refine the most promising directions on every point; the best refined stance wins.
+    tried
+        .iter()
+        .take(REFINED_CANDIDATES)
+        .filter_map(|(_, up)| refine(&all, &centroid, *up, params))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, stance)| stance)
+}
+
+/// Legs are checked this many contact slabs up ...
+const LEG_SLAB: f64 = 5.0;
+/// ... where the points may fill at most this share of their hull.
+const MAX_LEG_FILL: f64 = 0.45;
+/// Candidate directions refined on every point.
+const REFINED_CANDIDATES: usize = 6;
+/// The largest angle between the body's long axis and the ground.
+const MAX_TILT_OF_LONG_AXIS_DEG: f64 = 40.0;
+
+/// The principal axis of largest spread.
+fn long_axis(points: &[Vector3<f64>], centroid: &Vector3<f64>) -> Vector3<f64> {
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - centroid;
+        cov += d * d.transpose();
+    }
+    let eig = SymmetricEigen::new(cov);
+    eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned()
+}
+
+/// The plane through the soles of the contacts along `up`, refitted three times, with
+/// its score (fill over lift: small patches far below the centroid score best).
+fn refine(
+    all: &[Vector3<f64>],
+    centroid: &Vector3<f64>,
+    mut up: Vector3<f64>,
+    params: &StanceParams,
+) -> Option<(f64, Stance)> {
+    let mut heights = vec![0.0; all.len()];
+    let mut result = None;
+    for _ in 0..3 {
+        for (h, p) in heights.iter_mut().zip(all) {
+            *h = up.dot(p);
+        }
+        let mut sorted = heights.clone();
+        let low = quantile(&mut sorted, LOW_QUANTILE);
+        let high = quantile(&mut sorted, 1.0 - LOW_QUANTILE);
+        let slab = params.contact * (high - low);
+        let c = contacts(all, &heights, &up, low, slab, centroid, params);
+        if !c.stands || c.groups < params.min_contacts {
+            break;
+        }
+        let Some(mut n) = plane_normal(&c.soles) else {
+            break;
+        };
+        if n.dot(&up) < 0.0 {
+            n = -n;
+        }
+        let base = c.soles.iter().sum::<Vector3<f64>>() / c.soles.len() as f64;
+        let lift = (up.dot(centroid) - low) / (high - low);
+        result = Some((n, -n.dot(&base), c.groups, c.fill, slab, lift));
+        up = n;
+    }
+    let (n, _, legs, fill, slab, lift) = result?;
+    // The soles fix the orientation; the height is that of the animal's lowest points
+    // (a low quantile, so a stray point below the hooves does not move it).
+    let mut h: Vec<f64> = all.iter().map(|p| n.dot(p)).collect();
+    let d = -quantile(&mut h, LOW_QUANTILE);
+    // Legs: higher up, the points over the plane are still separate narrow columns; a
+    // body lying on its belly or flank fills its outline there.
+    for (hi, p) in h.iter_mut().zip(all) {
+        *hi = n.dot(p);
+    }
+    let legs_c = contacts(all, &h, &n, -d, LEG_SLAB * slab, centroid, params);
+    if legs_c.groups < params.min_contacts || legs_c.fill > MAX_LEG_FILL {
+        return None;
+    }
+    let below = all.iter().filter(|p| n.dot(p) + d < -slab).count();
+    (below * 100 <= all.len()).then_some((
+        fill / lift.max(1e-3),
+        Stance {
+            plane: [n.x, n.y, n.z, d],
+            legs,
+            fill,
+        },
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A box body on four thin legs, standing on z = 0, with stray points.
+    fn table(tilt: f64) -> Vec<[f32; 3]> {
+        let mut pts = Vec::new();
+        let step = 0.03;
+        let (l, w, leg) = (1.6, 0.5, 0.7);
+        let mut x = -l / 2.0;
+        while x <= l / 2.0 {
+            let mut y = -w / 2.0;
+            while y <= w / 2.0 {
+                for z in [leg, leg + 0.6] {
+                    pts.push([x, y, z]);
+                }
+                y += step;
+            }
+            let mut z = leg;
+            while z <= leg + 0.6 {
+                pts.push([x, -w / 2.0, z]);
+                pts.push([x, w / 2.0, z]);
+                z += step;
+            }
+            x += step;
+        }
+        for (lx, ly) in [(-0.7, -0.2), (-0.7, 0.2), (0.7, -0.2), (0.7, 0.2)] {
+            let mut z = 0.0;
+            while z < leg {
+                for (dx, dy) in [(0.0, 0.0), (0.04, 0.0), (0.0, 0.04), (0.04, 0.04)] {
+                    pts.push([lx + dx, ly + dy, z]);
+                }
+                z += step;
+            }
+        }
+        // Tilt the whole thing about x, then move it.
+        let (s, c) = tilt.to_radians().sin_cos();
+        pts.into_iter()
+            .map(|[x, y, z]| {
+                [
+                    x as f32,
+                    (c * y - s * z + 0.3) as f32,
+                    (s * y + c * z - 2.0) as f32,
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_table_stands_on_its_four_legs_in_any_frame() {
+        for tilt in [0.0, 37.0, 90.0, 180.0, 233.0] {
+            let s =
+                standing_plane(&table(tilt), None, &StanceParams::default()).expect("it stands");
+            let (sn, cs) = tilt.to_radians().sin_cos();
+            let up = Vector3::new(0.0, -sn, cs);
+            let n = Vector3::new(s.plane[0], s.plane[1], s.plane[2]);
+            assert!(n.dot(&up) > 0.9999, "tilt {tilt}: {n:?} vs {up:?}");
+            // The origin of the untilted frame (ground level) lies on the plane.
+            let o = Vector3::new(0.0, 0.3, -2.0);
+            assert!((n.dot(&o) + s.plane[3]).abs() < 0.005, "tilt {tilt}: {s:?}");
+            assert_eq!(s.legs, 4, "tilt {tilt}");
+        }
+    }
+
+    #[test]
+    fn a_legless_body_does_not_stand() {
+        let body: Vec<[f32; 3]> = table(0.0).into_iter().filter(|p| p[2] > -1.3).collect();
+        // Cut away the legs (below -2 + 0.7): the box alone lies on a face, filling it.
+        let s = standing_plane(&body, None, &StanceParams::default());
+        assert!(s.is_none(), "{s:?}");
+        assert!(standing_plane(&[], None, &StanceParams::default()).is_none());
+        assert!(standing_plane(&[[f32::NAN; 3]; 20], None, &StanceParams::default()).is_none());
+    }
+}
