@@ -29,6 +29,7 @@ pub mod msg;
 pub mod node;
 pub mod normals;
 pub mod params;
+pub mod register;
 pub mod scan;
 pub mod segment;
 pub mod spatial;

@@ -1,0 +1,421 @@
+//! The ICP loop and its three steps (see the module table in [`super`]).
+
+use super::{skew, v64, IcpParams, Method, RegisterError, Registration};
+use crate::normals::{self, NormalParams};
+use crate::spatial::PointTree;
+use nalgebra::{
+    Cholesky, Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
+
+/// Eigenvalues a local covariance is regularised to (normal direction first), as in
+/// Segal et al.'s plane-to-plane GICP and small_gicp.
+const GICP_PLANE_EIGENVALUES: [f64; 3] = [1e-3, 1.0, 1.0];
+
+/// Mean squared error below which a registration has converged (1 µm RMS), as PCL's
+/// absolute MSE threshold.
+const ABSOLUTE_MSE_M2: f64 = 1e-12;
+
+/// A target cloud prepared once (its finite points, their kd-tree, and the normals or
+/// covariances the method needs) and reused by every registration onto it, so a model
+/// that grows view by view is indexed once per view.
+pub struct Target {
+    points: Vec<[f32; 3]>,
+    tree: PointTree,
+    normals: Option<Vec<Vector3<f64>>>,
+    covariances: Option<Vec<Matrix3<f64>>>,
+}
+
+impl Target {
+    /// Prepares the finite points of `points` for `params.method`.
+    pub fn new(points: &[[f32; 3]], params: &IcpParams) -> Result<Target, RegisterError> {
+        params.validate()?;
+        let points: Vec<[f32; 3]> = points
+            .iter()
+            .filter(|p| p.iter().all(|v| v.is_finite()))
+            .copied()
+            .collect();
+        if points.len() < 3 {
+            return Err(RegisterError::TooFewPoints {
+                cloud: "target",
+                points: points.len(),
+                needed: 3,
+            });
+        }
+        let tree = PointTree::new(&points);
+        let (mut normals, mut covariances) = (None, None);
+        match params.method {
+            Method::PointToPoint => {}
+            Method::PointToPlane => {
+                let estimated = normals::estimate_normals_with_tree(
+                    &points,
+                    &tree,
+                    &NormalParams {
+                        k: params.neighbours,
+                        radius: 0.0,
+                    },
+                    [0.0; 3],
+                )
+                .map_err(|e| RegisterError::Normals(e.to_string()))?;
+                normals = Some(estimated.iter().map(|n| v64(&n.normal)).collect::<Vec<_>>());
+            }
+            Method::Gicp => {
+                covariances = Some(plane_covariances(&points, &tree, params.neighbours))
+            }
+        }
+        Ok(Target {
+            points,
+            tree,
+            normals,
+            covariances,
+        })
+    }
+
+    /// The target's finite points.
+    pub fn points(&self) -> &[[f32; 3]] {
+        &self.points
+    }
+
+    /// The kd-tree over [`Target::points`].
+    pub fn tree(&self) -> &PointTree {
+        &self.tree
+    }
+}
+
+/// Each point's covariance of its `k` nearest neighbours, regularised to a plane
+/// ([`GICP_PLANE_EIGENVALUES`]); the identity where fewer than 3 neighbours exist.
+fn plane_covariances(points: &[[f32; 3]], tree: &PointTree, k: usize) -> Vec<Matrix3<f64>> {
+    let mut indices = Vec::with_capacity(k);
+    points
+        .iter()
+        .map(|p| {
+            indices.clear();
+            indices.extend(tree.nearest_k(p, k).into_iter().map(|(i, _)| i));
+            match normals::fit_plane(points, &indices) {
+                Some(plane) => {
+                    let mut c = Matrix3::zeros();
+                    for (e, &w) in plane.eigenvectors.iter().zip(&GICP_PLANE_EIGENVALUES) {
+                        let v = Vector3::new(e[0], e[1], e[2]);
+                        c += w * v * v.transpose();
+                    }
+                    c
+                }
+                None => Matrix3::identity(),
+            }
+        })
+        .collect()
+}
+
+/// Registers `source` onto `target` from `guess` (see [`register_to`]); the target is
+/// prepared for this one call.
+pub fn register(
+    source: &[[f32; 3]],
+    target: &[[f32; 3]],
+    guess: &Isometry3<f64>,
+    params: &IcpParams,
+) -> Result<Registration, RegisterError> {
+    let target = Target::new(target, params)?;
+    register_to(source, &target, guess, params)
+}
+
+/// One source-target pair: source index, target index, squared distance.
+#[derive(Clone, Copy)]
+struct Pair {
+    source: usize,
+    target: usize,
+    dist_sq: f64,
+}
+
+/// Registers the finite points of `source` onto a prepared `target`, starting from
+/// `guess` (a `target_from_source`), with `params.method`. The target must have been
+/// prepared with the same method (normals for point-to-plane, covariances for GICP).
+pub fn register_to(
+    source: &[[f32; 3]],
+    target: &Target,
+    guess: &Isometry3<f64>,
+    params: &IcpParams,
+) -> Result<Registration, RegisterError> {
+    params.validate()?;
+    if !is_finite(guess) {
+        return Err(RegisterError::BadGuess);
+    }
+    let finite: Vec<[f32; 3]> = source
+        .iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .copied()
+        .collect();
+    if finite.len() < 3 {
+        return Err(RegisterError::TooFewPoints {
+            cloud: "source",
+            points: finite.len(),
+            needed: 3,
+        });
+    }
+    let needs = |what: &str| RegisterError::Diverged {
+        iteration: 0,
+        reason: format!(
+            "the target was prepared without {what} for {}",
+            params.method.name()
+        ),
+    };
+    let source_cov = match params.method {
+        Method::Gicp => {
+            if target.covariances.is_none() {
+                return Err(needs("covariances"));
+            }
+            let tree = PointTree::new(&finite);
+            Some(plane_covariances(&finite, &tree, params.neighbours))
+        }
+        Method::PointToPlane if target.normals.is_none() => return Err(needs("normals")),
+        _ => None,
+    };
+    let src: Vec<Vector3<f64>> = finite.iter().map(v64).collect();
+    let max_sq = params.max_correspondence_distance_m * params.max_correspondence_distance_m;
+
+    let mut current = *guess;
+    let mut pairs: Vec<Pair> = Vec::with_capacity(src.len());
+    let mut scratch: Vec<f64> = Vec::with_capacity(src.len());
+    let mut moved: Vec<Vector3<f64>> = vec![Vector3::zeros(); src.len()];
+    let mut previous_mse: Option<f64> = None;
+    let mut converged = false;
+    let mut iterations = 0;
+    for iteration in 1..=params.max_iterations {
+        iterations = iteration;
+        correspond(&src, &current, target, max_sq, &mut moved, &mut pairs);
+        if params.rejection_median_factor > 0.0 {
+            reject_by_median(&mut pairs, &mut scratch, params.rejection_median_factor);
+        }
+        if pairs.len() < params.min_correspondences {
+            return Err(RegisterError::TooFewCorrespondences {
+                found: pairs.len(),
+                needed: params.min_correspondences,
+                max_distance_m: params.max_correspondence_distance_m,
+                iteration,
+            });
+        }
+        let mse = pairs.iter().map(|p| p.dist_sq).sum::<f64>() / pairs.len() as f64;
+        let step = match params.method {
+            Method::PointToPoint => point_to_point_step(&moved, target, &pairs),
+            Method::PointToPlane => point_to_plane_step(&moved, target, &pairs),
+            Method::Gicp => gicp_step(
+                &moved,
+                &current,
+                source_cov.as_deref().unwrap_or(&[]),
+                target,
+                &pairs,
+            ),
+        }
+        .map_err(|reason| RegisterError::Diverged { iteration, reason })?;
+        if !is_finite(&step) {
+            return Err(RegisterError::Diverged {
+                iteration,
+                reason: "the step is not finite".into(),
+            });
+        }
+        current = step * current;
+        let small_step = step.translation.vector.norm() < params.translation_epsilon_m
+            && step.rotation.angle() < params.rotation_epsilon_rad;
+        let flat_error = previous_mse
+            .is_some_and(|prev| (prev - mse).abs() <= params.relative_mse_epsilon * prev);
+        if small_step || flat_error || mse < ABSOLUTE_MSE_M2 {
+            converged = true;
+            break;
+        }
+        previous_mse = Some(mse);
+    }
+
+    correspond(&src, &current, target, max_sq, &mut moved, &mut pairs);
+    let fitness = pairs.len() as f64 / src.len() as f64;
+    let rmse_m = if pairs.is_empty() {
+        0.0
+    } else {
+        (pairs.iter().map(|p| p.dist_sq).sum::<f64>() / pairs.len() as f64).sqrt()
+    };
+    if fitness < params.min_fitness {
+        return Err(RegisterError::LowFitness {
+            fitness,
+            min_fitness: params.min_fitness,
+            max_distance_m: params.max_correspondence_distance_m,
+            rmse_m,
+            iterations,
+        });
+    }
+    Ok(Registration {
+        target_from_source: current,
+        fitness,
+        rmse_m,
+        correspondences: pairs.len(),
+        iterations,
+        converged,
+    })
+}
+
+/// True when every number of the isometry is finite.
+fn is_finite(iso: &Isometry3<f64>) -> bool {
+    iso.translation.vector.iter().all(|v| v.is_finite())
+        && iso.rotation.coords.iter().all(|v| v.is_finite())
+}
+
+/// Moves every source point by `current` (into `moved`) and pairs it with its nearest
+/// target point within the distance (into `pairs`).
+fn correspond(
+    src: &[Vector3<f64>],
+    current: &Isometry3<f64>,
+    target: &Target,
+    max_sq: f64,
+    moved: &mut [Vector3<f64>],
+    pairs: &mut Vec<Pair>,
+) {
+    pairs.clear();
+    for (i, (p, m)) in src.iter().zip(moved.iter_mut()).enumerate() {
+        *m = current.transform_point(&Point3::from(*p)).coords;
+        let q = [m.x as f32, m.y as f32, m.z as f32];
+        if let Some((j, _)) = target.tree.nearest_one(&q) {
+            // The distance in f64 (the tree's is of the f32 query).
+            let d_sq = (v64(&target.points[j]) - *m).norm_squared();
+            if d_sq <= max_sq {
+                pairs.push(Pair {
+                    source: i,
+                    target: j,
+                    dist_sq: d_sq,
+                });
+            }
+        }
+    }
+}
+
+/// Drops the pairs farther than `factor` times the median pair distance.
+fn reject_by_median(pairs: &mut Vec<Pair>, scratch: &mut Vec<f64>, factor: f64) {
+    if pairs.len() < 2 {
+        return;
+    }
+    scratch.clear();
+    scratch.extend(pairs.iter().map(|p| p.dist_sq));
+    let mid = scratch.len() / 2;
+    let (_, median_sq, _) = scratch.select_nth_unstable_by(mid, f64::total_cmp);
+    let limit_sq = factor * factor * *median_sq;
+    pairs.retain(|p| p.dist_sq <= limit_sq);
+}
+
+/// The rigid transform minimising the squared distances of the moved source points to
+/// their target points (Arun et al.: SVD of the cross-covariance, reflection excluded).
+fn point_to_point_step(
+    moved: &[Vector3<f64>],
+    target: &Target,
+    pairs: &[Pair],
+) -> Result<Isometry3<f64>, String> {
+    let n = pairs.len() as f64;
+    let (mut cp, mut cq) = (Vector3::zeros(), Vector3::zeros());
+    for pair in pairs {
+        cp += moved[pair.source];
+        cq += v64(&target.points[pair.target]);
+    }
+    cp /= n;
+    cq /= n;
+    let mut h = Matrix3::zeros();
+    for pair in pairs {
+        let p = moved[pair.source] - cp;
+        let q = v64(&target.points[pair.target]) - cq;
+        h += p * q.transpose();
+    }
+    let svd = h.svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Err("the SVD of the cross-covariance failed".into());
+    };
+    let v = v_t.transpose();
+    let d = (v * u.transpose()).determinant().signum();
+    let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
+    let rotation = UnitQuaternion::from_matrix(&r);
+    let translation = cq - rotation * cp;
+    Ok(Isometry3::from_parts(
+        Translation3::from(translation),
+        rotation,
+    ))
+}
+
+/// The small motion `(rotation vector, translation)` solving the normal equations, as an
+/// isometry; an error when they are singular (the pairs leave a motion unconstrained).
+fn solve_step(a: Matrix6<f64>, b: Vector6<f64>, what: &str) -> Result<Isometry3<f64>, String> {
+    let Some(chol) = Cholesky::new(a) else {
+        return Err(format!(
+            "the {what} normal equations are singular: the correspondences do not constrain all six degrees of freedom"
+        ));
+    };
+    let x = chol.solve(&(-b));
+    let omega = Vector3::new(x[0], x[1], x[2]);
+    let t = Vector3::new(x[3], x[4], x[5]);
+    Ok(Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_scaled_axis(omega),
+    ))
+}
+
+/// One Gauss-Newton step of the point-to-plane cost `sum ((R p + t - q) . n)^2` about
+/// the identity, over the pairs whose target normal is defined.
+fn point_to_plane_step(
+    moved: &[Vector3<f64>],
+    target: &Target,
+    pairs: &[Pair],
+) -> Result<Isometry3<f64>, String> {
+    let normals = target.normals.as_deref().unwrap_or(&[]);
+    let mut a = Matrix6::zeros();
+    let mut b = Vector6::zeros();
+    let mut used = 0usize;
+    for pair in pairs {
+        let n = normals[pair.target];
+        if !n.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        let p = moved[pair.source];
+        let r = (p - v64(&target.points[pair.target])).dot(&n);
+        let c = p.cross(&n);
+        let j = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
+        a += j * j.transpose();
+        b += j * r;
+        used += 1;
+    }
+    if used < 6 {
+        return Err(format!("only {used} pairs have a target normal (6 needed)"));
+    }
+    solve_step(a, b, "point-to-plane")
+}
+
+/// One Gauss-Newton step of the GICP cost `sum d^T (C_q + R C_p R^T)^-1 d` with
+/// `d = q - (R p + t)`, about the identity, the combined covariances held fixed.
+fn gicp_step(
+    moved: &[Vector3<f64>],
+    current: &Isometry3<f64>,
+    source_cov: &[Matrix3<f64>],
+    target: &Target,
+    pairs: &[Pair],
+) -> Result<Isometry3<f64>, String> {
+    let target_cov = target.covariances.as_deref().unwrap_or(&[]);
+    let r = current.rotation.to_rotation_matrix().into_inner();
+    let mut a = Matrix6::zeros();
+    let mut b = Vector6::zeros();
+    for pair in pairs {
+        let p = moved[pair.source];
+        let d = v64(&target.points[pair.target]) - p;
+        let combined = target_cov[pair.target] + r * source_cov[pair.source] * r.transpose();
+        let Some(m) = combined.try_inverse() else {
+            continue;
+        };
+        // d(x) = d + [p]x omega - t: the Jacobian is [ [p]x | -I ].
+        let px = skew(&p);
+        let m_px = m * px;
+        let a_rr = px.transpose() * m_px;
+        let a_rt = -(px.transpose() * m);
+        let a_tt = m;
+        let md = m * d;
+        let g_r = px.transpose() * md;
+        let g_t = -md;
+        a.fixed_view_mut::<3, 3>(0, 0).add_assign(&a_rr);
+        a.fixed_view_mut::<3, 3>(0, 3).add_assign(&a_rt);
+        a.fixed_view_mut::<3, 3>(3, 0).add_assign(&a_rt.transpose());
+        a.fixed_view_mut::<3, 3>(3, 3).add_assign(&a_tt);
+        b.fixed_view_mut::<3, 1>(0, 0).add_assign(&g_r);
+        b.fixed_view_mut::<3, 1>(3, 0).add_assign(&g_t);
+    }
+    solve_step(a, b, "GICP")
+}
+
+use std::ops::AddAssign;
