@@ -228,3 +228,82 @@ fn failures_are_errors_that_say_why() {
         Err(RegisterError::BadGuess)
     );
 }
+
+const REGISTER: &str = env!("CARGO_BIN_EXE_register");
+
+/// The 16 numbers of `"target_from_source":[...]` in a JSON line.
+fn json_matrix(line: &str) -> Matrix4<f64> {
+    let start = line.find("\"target_from_source\":[").expect("key") + 22;
+    let end = start + line[start..].find(']').expect("]");
+    let v: Vec<f64> = line[start..end]
+        .split(',')
+        .map(|t| t.parse().expect("number"))
+        .collect();
+    assert_eq!(v.len(), 16, "{line}");
+    Matrix4::from_row_slice(&v)
+}
+
+#[test]
+fn register_binary_prints_the_transform_and_fails_clearly() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let truth = conf_pose("bun000.ply").inverse() * conf_pose("bun045.ply");
+    // A guess 3 degrees and 5 mm off the truth.
+    let off = Isometry3::new(
+        Vector3::new(0.005, 0.0, 0.0),
+        Vector3::new(0.0, 3f64.to_radians(), 0.0),
+    );
+    let guess = (off * truth).to_homogeneous();
+    let text: Vec<String> = guess
+        .transpose()
+        .iter()
+        .map(|v| format!("{v:.12}"))
+        .collect();
+    let pose = dir.path().join("guess.txt");
+    std::fs::write(&pose, text.join(" ")).expect("pose file");
+    let bunny = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/stanford_bunny");
+    let out = std::process::Command::new(REGISTER)
+        .arg(bunny.join("bun045.pcd"))
+        .arg(bunny.join("bun000.pcd"))
+        .args(["--guess"])
+        .arg(&pose)
+        .args(["--method", "gicp", "--json", "--ros-args", "-p"])
+        .arg("icp.max_correspondence_distance:=0.01")
+        .output()
+        .expect("register runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = stdout.lines().last().expect("a line");
+    assert!(
+        line.contains("\"method\":\"gicp\"") && line.contains("\"time_ms\":"),
+        "{line}"
+    );
+    let m = json_matrix(line);
+    let got = Isometry3::from_parts(
+        Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+        UnitQuaternion::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned()),
+    );
+    assert!(degrees(&got, &truth) < 0.1 && translation_error_m(&got, &truth) < 1e-3);
+
+    // Views that do not overlap under the guess: exit 1, and the message says why.
+    let far = dir.path().join("far.txt");
+    std::fs::write(&far, "1 0 0 5  0 1 0 0  0 0 1 0  0 0 0 1").expect("pose file");
+    let out = std::process::Command::new(REGISTER)
+        .arg(bunny.join("bun045.pcd"))
+        .arg(bunny.join("bun000.pcd"))
+        .arg("--guess")
+        .arg(&far)
+        .output()
+        .expect("register runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("correspondences within 0.05 m"), "{stderr}");
+    let out = std::process::Command::new(REGISTER)
+        .args(["a.pcd", "--method", "ndt"])
+        .output()
+        .expect("register runs");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--method ndt: not one of"));
+}
