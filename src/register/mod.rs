@@ -11,6 +11,7 @@
 //! | generalized ICP | [`Method::Gicp`] | Segal et al.'s plane-to-plane cost: both clouds' covariances of k neighbours regularised to planes (eigenvalues 1e-3, 1, 1), Gauss-Newton, as small_gicp's `GICP` |
 //! | convergence | [`IcpParams`] | the step's translation and rotation below their epsilons, or the relative change of the mean squared error below `relative_mse_epsilon` (PCL's `DefaultConvergenceCriteria`), or `max_iterations` |
 //! | initial guess | [`coarse_guess`] | given (the previous frame, rig extrinsics), or centroids and principal axes (four sign choices, the best overlap kept) |
+//! | merging | [`mls`] | moving least squares onto a local polynomial, as PCL's `MovingLeastSquares` (`pcl_mls_smoothing`) |
 //! | failure | [`RegisterError`] | too few correspondences, a step that is not finite, or a final fitness below `min_fitness`: the caller logs it and skips the view |
 //!
 //! Transforms are `nalgebra::Isometry3<f64>` named `target_from_source`: a source point
@@ -23,9 +24,11 @@
 
 mod coarse;
 mod icp;
+pub mod mls;
 
 pub use coarse::coarse_guess;
 pub use icp::{register, register_to, Target};
+pub use mls::{moving_least_squares, MlsError, MlsParams, Smoothed};
 
 use crate::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
