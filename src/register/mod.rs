@@ -12,6 +12,7 @@
 //! | convergence | [`IcpParams`] | the step's translation and rotation below their epsilons, or the relative change of the mean squared error below `relative_mse_epsilon` (PCL's `DefaultConvergenceCriteria`), or `max_iterations` |
 //! | initial guess | [`coarse_guess`] | given (the previous frame, rig extrinsics), or centroids and principal axes (four sign choices, the best overlap kept) |
 //! | merging | [`mls`] | moving least squares onto a local polynomial, as PCL's `MovingLeastSquares` (`pcl_mls_smoothing`) |
+//! | stitching | [`stitch`] | views of a walk frame-to-model, or of a rig by extrinsics and ICP, merged by voxel grid and moving least squares |
 //! | failure | [`RegisterError`] | too few correspondences, a step that is not finite, or a final fitness below `min_fitness`: the caller logs it and skips the view |
 //!
 //! Transforms are `nalgebra::Isometry3<f64>` named `target_from_source`: a source point
@@ -25,6 +26,7 @@
 mod coarse;
 mod icp;
 pub mod mls;
+pub mod stitch;
 
 pub use coarse::coarse_guess;
 pub use icp::{register, register_to, Target};
