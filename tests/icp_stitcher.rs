@@ -154,3 +154,48 @@ fn a_walk_becomes_one_model_and_a_stray_view_is_left_out() {
         "{log}"
     );
 }
+
+#[test]
+fn offline_the_end_of_the_input_finishes_the_model() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut config = SimConfig::new(Species::Cattle);
+    config.speed_mps = 0.5;
+    let sim = Simulator::new(config);
+    let input = dir.path().join("in.mcap");
+    let mut w = BagWriter::create(&input).expect("bag");
+    let h = w
+        .add_topic(
+            "/barn/clusters",
+            "sensor_msgs/msg/PointCloud2",
+            &qos::CLOUD_OUT,
+        )
+        .expect("topic");
+    for i in 0..3u64 {
+        let t = 1_000_000_000 + i * 80_000_000;
+        w.write_cloud(h, t, &view(&sim, i * 2).with_header("ground", t as i64))
+            .expect("writes");
+    }
+    w.finish().expect("finishes");
+    let output = dir.path().join("out.mcap");
+    let out = Command::new(BIN)
+        .arg("--input")
+        .arg(&input)
+        .arg("--output")
+        .arg(&output)
+        .env_remove("ROS_DOMAIN_ID")
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let models: Vec<Cloud> = BagReader::open(&output)
+        .expect("opens")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.topic() == "/barn/animal/model")
+        .map(|m| m.decode_cloud().expect("cloud"))
+        .collect();
+    assert_eq!(models.len(), 1);
+    assert_eq!(models[0].stamp_ns, 1_160_000_000, "the last view's stamp");
+}

@@ -5,7 +5,7 @@
 //! frame-to-model onto the growing model (ICP, voxel grid), starting from the previous
 //! view's motion; publishes the model, smoothed by moving least squares, on
 //! `animal/model` after `views` views or when the animal leaves (a view with fewer than
-//! `min_view_points` points). A view whose registration fails is logged as a warning
+//! `min_view_points` points; offline, also at the end of the input). A view whose registration fails is logged as a warning
 //! and left out. See `livestock_perception::register::stitch`.
 //!
 //! Rig mode (N camera topics paired by stamp, extrinsics from /tf_static) exists in the
@@ -24,6 +24,9 @@ use std::process::ExitCode;
 
 struct Stitcher {
     stitcher: SequenceStitcher,
+    /// Frame and stamp of the last view (those of a model finished at the end).
+    frame_id: String,
+    stamp_ns: i64,
 }
 
 /// The animal's points of a clusters cloud (label 0), or every point without labels.
@@ -43,6 +46,8 @@ fn animal(cloud: &Cloud) -> Vec<[f32; 3]> {
 impl Processor for Stitcher {
     fn process(&mut self, cloud: Cloud, out: &mut Outbox) -> Result<(), String> {
         let points = animal(&cloud);
+        self.frame_id.clone_from(&cloud.frame_id);
+        self.stamp_ns = cloud.stamp_ns;
         let (outcome, model) = self.stitcher.add_view(&points).map_err(|e| e.to_string())?;
         if let Some(model) = model {
             let msg = Cloud::new(model.points).with_header(cloud.frame_id.clone(), cloud.stamp_ns);
@@ -52,6 +57,15 @@ impl Processor for Stitcher {
             ViewOutcome::Skipped(e) => Err(format!("view left out of the model: {e}")),
             _ => Ok(()),
         }
+    }
+
+    /// Offline, the end of the input finishes the model under way.
+    fn finish(&mut self, out: &mut Outbox) -> Result<(), String> {
+        if let Some(model) = self.stitcher.finish().map_err(|e| e.to_string())? {
+            let msg = Cloud::new(model.points).with_header(self.frame_id.clone(), self.stamp_ns);
+            out.cloud("model", &msg).map_err(|e| e.to_string())?;
+        }
+        Ok(())
     }
 }
 
@@ -134,7 +148,11 @@ fn build(p: &Params) -> Result<Stitcher, ParamError> {
         reason: e.to_string(),
         value: String::new(),
     })?;
-    Ok(Stitcher { stitcher })
+    Ok(Stitcher {
+        stitcher,
+        frame_id: String::new(),
+        stamp_ns: 0,
+    })
 }
 
 fn info() -> NodeInfo {

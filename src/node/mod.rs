@@ -448,6 +448,12 @@ pub trait Processor: 'static {
     /// Processes one cloud. An `Err` is logged once and the cloud dropped; the node
     /// goes on with the next.
     fn process(&mut self, cloud: Cloud, out: &mut Outbox) -> Result<(), String>;
+
+    /// Called once when an offline input ends, for what the worker still holds (a
+    /// stitcher's model under way). Default: nothing.
+    fn finish(&mut self, _out: &mut Outbox) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 /// A node that produces frames by itself (a camera driver).

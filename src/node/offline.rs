@@ -164,6 +164,7 @@ pub fn run_processor<P: Processor>(
         Ok(())
     };
 
+    let mut last_log_time = None;
     if is_bag(input) {
         let topic = input_topic(setup, input)?;
         let reader = BagReader::open(input)?;
@@ -173,11 +174,20 @@ pub fn run_processor<P: Processor>(
                 continue;
             }
             let cloud = message.decode_cloud().map_err(|e| e.to_string());
-            step(cloud, Some(message.log_time_ns), &mut sink)?;
+            last_log_time = Some(message.log_time_ns);
+            step(cloud, last_log_time, &mut sink)?;
         }
     } else {
         let cloud = io::read_cloud(input)?;
         step(Ok(cloud), None, &mut sink)?;
+    }
+    // The end of the input: what the worker still holds (a model under way).
+    match worker.finish(&mut out) {
+        Ok(()) => sent += drain(&mut out, &mut sink, last_log_time)?,
+        Err(e) => {
+            out.drain();
+            setup.log.warn(format!("at the end of the input: {e}"));
+        }
     }
     let files = sink.finish()?;
     setup.log.info(format!(
