@@ -13,6 +13,7 @@ use crate::cloud::Cloud;
 use crate::msg::{PointCloud2, CDR_LE_HEADER};
 use anyhow::{anyhow, bail, Context as _, Result};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
+use ros2_client::dds::rustdds::{policy, QosPolicies, QosPolicyBuilder, TopicKind};
 use ros2_client::qos::{Durability as RosDurability, History as RosHistory, WhenFull};
 use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions,
@@ -44,6 +45,42 @@ pub fn ros_qos(q: &Qos) -> QosProfile {
             depth: q.depth.max(1) as usize,
         }),
     }
+}
+
+/// The depth of a transient-local keep-last QoS (None for any other).
+fn durable_depth(q: &Qos) -> Option<usize> {
+    match (q.durability, q.history) {
+        (Durability::TransientLocal, History::KeepLast) => Some(q.depth.max(1) as usize),
+        _ => None,
+    }
+}
+
+/// The DDS QoS of a transient-local keep-last writer of `depth`: the profile plus a
+/// resource limit of `depth` samples.
+///
+/// Without it RustDDS 0.15 keeps every sample no matched reader has acknowledged, and
+/// with no reader matched it keeps them all (up to 8192): its writer drops samples only
+/// in a cache cleaning every 4 s, which spares anything beyond the depth until every
+/// reader acknowledged it, and the resource limit (`max_samples`) is the only bound it
+/// applies regardless. A late joiner got the whole backlog. With the limit the history
+/// is cut back to `depth` at each cleaning: a late joiner receives at most `depth`
+/// samples plus those written in the last 4 s, oldest first (the README's QoS section).
+/// The limit also bounds the unacknowledged samples in flight to a reader (the writer
+/// then waits, as for a full history).
+/// ros2-client's `QosProfile` has no resource limits, so the limit goes on the topic,
+/// whose QoS the writer inherits.
+pub fn durable_topic_qos(profile: &QosProfile, depth: usize) -> QosPolicies {
+    // The cleaning keeps `max_samples` + 1 (it cuts before `last - max_samples`); a limit
+    // of 0 means none, so a depth of 1 keeps 2.
+    let limit = i32::try_from(depth.saturating_sub(1).max(1)).unwrap_or(i32::MAX);
+    let limits = QosPolicyBuilder::new()
+        .resource_limits(policy::ResourceLimits {
+            max_samples: limit,
+            max_instances: 1,
+            max_samples_per_instance: limit,
+        })
+        .build();
+    QosPolicies::from(profile).modify_by(&limits)
 }
 
 /// `pkg/msg/Type` as ros2-client's type name.
@@ -286,10 +323,26 @@ impl DdsNode {
         qos: &Qos,
     ) -> Result<RawPublisher> {
         let profile = ros_qos(qos);
-        let t = self
-            .node
-            .create_topic(&topic_name(topic)?, message_type(type_name)?, &profile)
-            .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+        let name = topic_name(topic)?;
+        let ty = message_type(type_name)?;
+        let t = match durable_depth(qos) {
+            // A durable writer's history is bounded by a resource limit of its depth
+            // (see `durable_topic_qos`); the topic carries it to the writer.
+            Some(depth) => self
+                .context
+                .domain_participant()
+                .create_topic(
+                    format!("rt{topic}"),
+                    ty.dds_msg_type(),
+                    &durable_topic_qos(&profile, depth),
+                    TopicKind::NoKey,
+                )
+                .map_err(|e| anyhow!("topic {topic}: {e:?}"))?,
+            None => self
+                .node
+                .create_topic(&name, ty, &profile)
+                .map_err(|e| anyhow!("topic {topic}: {e:?}"))?,
+        };
         let inner = self
             .node
             .create_publisher::<RawBody>(&t, Some(profile))
