@@ -289,6 +289,7 @@ impl DdsNode {
         }
         let services = super::param_services::start(
             &mut node,
+            &context,
             &setup.fqn,
             shared.clone(),
             validate,

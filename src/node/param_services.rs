@@ -20,6 +20,10 @@ use super::log::Logger;
 use crate::params::{ParamRange, Params};
 use anyhow::{anyhow, Result};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
+use ros2_client::dds::rustdds::{
+    self, no_key::DataWriter, CDRSerializerAdapter, QosPolicies, SampleIdentity, Timestamp,
+    TopicKind, WriteOptionsBuilder,
+};
 use ros2_client::parameters::raw;
 use ros2_client::qos::{History, WhenFull};
 use ros2_client::rcl_interfaces::{
@@ -29,8 +33,8 @@ use ros2_client::rcl_interfaces::{
     SetParametersRequest, SetParametersResponse,
 };
 use ros2_client::{
-    Message, Name, Node, ParameterValue as RosValue, QosProfile, Server, ServiceMapping,
-    ServiceTypeName,
+    Context, Message, Name, Node, NodeName, ParameterValue as RosValue, QosProfile, RmwRequestId,
+    Server, ServiceMapping, ServiceTypeName,
 };
 use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -219,30 +223,133 @@ fn service_qos() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
+/// A reply of more bytes than this (its CDR) may leave as DATA_FRAG submessages: RustDDS
+/// fragments what does not fit one datagram of the reader's path (1452 bytes on an
+/// Ethernet path, less the RTPS headers and the reply's inline QoS).
+const MAY_FRAGMENT: usize = 1200;
+
+/// How long a reply that may have been fragmented is given to be acknowledged.
+const ACK_WAIT: Duration = Duration::from_millis(300);
+
+/// The DDS writer of one service's replies.
+///
+/// RustDDS 0.15.1 writes a DATA_FRAG's inline QoS with one stray byte before it
+/// (`DataFrag`'s `Writable::write_to` in messages/submessages/data_frag.rs serializes the
+/// `Option<ParameterList>` itself, whose tag byte speedy writes). A reply carries its
+/// request's identity in that inline QoS (PID_RELATED_SAMPLE_IDENTITY), so a reply that
+/// needs fragmenting reaches no reader intact: Fast DDS drops every fragment, its reliable
+/// reader waits for that sequence number for ever and takes no later reply of the writer
+/// either. A reply that may have been fragmented and is not acknowledged within
+/// [`ACK_WAIT`] is therefore given up with its writer: a new writer (a new GUID, which
+/// readers match afresh) sends the later replies, so a client that lost one reply keeps
+/// getting answers. ros2-client's `Server` keeps the requests (and, idle, its own reply
+/// writer, so that the node's graph lists the service as before).
+struct Replies<Resp: Message> {
+    publisher: rustdds::Publisher,
+    topic: rustdds::Topic,
+    writer: DataWriter<Resp, CDRSerializerAdapter<Resp>>,
+    what: String,
+}
+
+impl<Resp: Message> Replies<Resp> {
+    fn new(context: &Context, topic: String, ty: &ServiceTypeName, what: &str) -> Result<Self> {
+        let qos = QosPolicies::from(&service_qos());
+        let dp = context.domain_participant();
+        let fail = |e: String| anyhow!("{what}: reply writer: {e}");
+        let publisher = dp
+            .create_publisher(&qos)
+            .map_err(|e| fail(format!("{e:?}")))?;
+        let dds_type = format!(
+            "{}::srv::dds_::{}_Response_",
+            ty.package_name(),
+            ty.type_name()
+        );
+        let topic = dp
+            .create_topic(topic, dds_type, &qos, TopicKind::NoKey)
+            .map_err(|e| fail(format!("{e:?}")))?;
+        let writer = publisher
+            .create_datawriter_no_key::<Resp, CDRSerializerAdapter<Resp>>(&topic, None)
+            .map_err(|e| fail(format!("{e:?}")))?;
+        Ok(Replies {
+            publisher,
+            topic,
+            writer,
+            what: what.into(),
+        })
+    }
+
+    /// Sends `reply` to the request `id` (its identity in the inline QoS, as rmw does).
+    fn send(&mut self, id: RmwRequestId, reply: Resp, log: &Logger) {
+        let bytes = cdr_encoding::to_vec::<_, byteorder::LittleEndian>(&reply)
+            .map(|b| b.len() + 4)
+            .unwrap_or(usize::MAX);
+        let options = WriteOptionsBuilder::new()
+            .source_timestamp(Timestamp::now())
+            .related_sample_identity(SampleIdentity::from(id))
+            .build();
+        if let Err(e) = self.writer.write_with_options(reply, options) {
+            log.warn(format!("{}: reply not sent: {e}", self.what));
+            return;
+        }
+        if bytes > MAY_FRAGMENT
+            && !matches!(self.writer.wait_for_acknowledgments(ACK_WAIT), Ok(true))
+        {
+            log.warn(format!(
+                "{}: a reply of {bytes} bytes was not acknowledged (a reader that cannot \
+                 take fragmented replies, see the README); later replies go out on a new writer",
+                self.what
+            ));
+            match self
+                .publisher
+                .create_datawriter_no_key::<Resp, CDRSerializerAdapter<Resp>>(&self.topic, None)
+            {
+                Ok(w) => self.writer = w,
+                Err(e) => log.warn(format!("{}: no new reply writer: {e:?}", self.what)),
+            }
+        }
+    }
+}
+
+/// One service: ros2-client's server for the requests, our writer for the replies.
+struct Service<Req: Message, Resp: Message> {
+    server: Server<Req, Resp>,
+    replies: Replies<Resp>,
+}
+
 fn server<Req, Resp>(
     node: &mut Node,
+    context: &Context,
     fqn: &str,
     service: &str,
     ty: &str,
-) -> Result<Server<Req, Resp>>
+) -> Result<Service<Req, Resp>>
 where
     Req: Message + Clone + 'static,
     Resp: Message + 'static,
 {
-    let name = Name::new(fqn, service).map_err(|e| anyhow!("service {fqn}/{service}: {e:?}"))?;
-    node.create_server(
-        ServiceMapping::Enhanced,
-        &name,
-        &ServiceTypeName::new("rcl_interfaces", ty),
-        service_qos(),
-        service_qos(),
-    )
-    .map_err(|e| anyhow!("service {fqn}/{service}: {e:?}"))
+    let what = format!("{fqn}/{service}");
+    let name = Name::new(fqn, service).map_err(|e| anyhow!("service {what}: {e:?}"))?;
+    let ty = ServiceTypeName::new("rcl_interfaces", ty);
+    let server = node
+        .create_server(
+            ServiceMapping::Enhanced,
+            &name,
+            &ty,
+            service_qos(),
+            service_qos(),
+        )
+        .map_err(|e| anyhow!("service {what}: {e:?}"))?;
+    let (ns, base) = fqn.rsplit_once('/').unwrap_or(("", fqn));
+    let node_name = NodeName::new(if ns.is_empty() { "/" } else { ns }, base)
+        .map_err(|e| anyhow!("node name {fqn}: {e:?}"))?;
+    let topic = name.to_dds_name("rr", &node_name, "Reply");
+    let replies = Replies::new(context, topic, &ty, &what)?;
+    Ok(Service { server, replies })
 }
 
-/// Answers every pending request of one server.
+/// Answers every pending request of one service.
 fn serve<Req, Resp>(
-    server: &Server<Req, Resp>,
+    service: &mut Service<Req, Resp>,
     log: &Logger,
     what: &str,
     answer: impl Fn(Req) -> Resp,
@@ -251,12 +358,8 @@ fn serve<Req, Resp>(
     Resp: Message + 'static,
 {
     loop {
-        match server.receive_request() {
-            Ok(Some((id, req))) => {
-                if let Err(e) = server.send_response(id, answer(req)) {
-                    log.warn(format!("{what}: reply not sent: {e:?}"));
-                }
-            }
+        match service.server.receive_request() {
+            Ok(Some((id, req))) => service.replies.send(id, answer(req), log),
             Ok(None) => break,
             Err(e) => {
                 log.warn(format!("{what}: bad request: {e:?}"));
@@ -269,6 +372,7 @@ fn serve<Req, Resp>(
 /// Creates the six services of the node named `fqn` and starts serving them.
 pub fn start(
     node: &mut Node,
+    context: &Context,
     fqn: &str,
     params: SharedParams,
     validate: Option<Validate>,
@@ -276,36 +380,42 @@ pub fn start(
 ) -> Result<ParamServices> {
     let mut get = server::<GetParametersRequest, GetParametersResponse>(
         node,
+        context,
         fqn,
         "get_parameters",
         "GetParameters",
     )?;
     let mut types = server::<GetParameterTypesRequest, GetParameterTypesResponse>(
         node,
+        context,
         fqn,
         "get_parameter_types",
         "GetParameterTypes",
     )?;
     let mut set = server::<SetParametersRequest, SetParametersResponse>(
         node,
+        context,
         fqn,
         "set_parameters",
         "SetParameters",
     )?;
     let mut atomic = server::<SetParametersRequest, SetParametersAtomicallyResponse>(
         node,
+        context,
         fqn,
         "set_parameters_atomically",
         "SetParametersAtomically",
     )?;
     let mut list = server::<ListParametersRequest, ListParametersResponse>(
         node,
+        context,
         fqn,
         "list_parameters",
         "ListParameters",
     )?;
     let mut describe = server::<DescribeParametersRequest, DescribeParametersResponse>(
         node,
+        context,
         fqn,
         "describe_parameters",
         "DescribeParameters",
@@ -314,17 +424,17 @@ pub fn start(
     {
         let r = poll.registry();
         let watch = |e: std::io::Error| anyhow!("cannot watch the parameter services: {e}");
-        r.register(&mut get, Token(0), Interest::READABLE)
+        r.register(&mut get.server, Token(0), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut types, Token(1), Interest::READABLE)
+        r.register(&mut types.server, Token(1), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut set, Token(2), Interest::READABLE)
+        r.register(&mut set.server, Token(2), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut atomic, Token(3), Interest::READABLE)
+        r.register(&mut atomic.server, Token(3), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut list, Token(4), Interest::READABLE)
+        r.register(&mut list.server, Token(4), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut describe, Token(5), Interest::READABLE)
+        r.register(&mut describe.server, Token(5), Interest::READABLE)
             .map_err(watch)?;
     }
     let state = State { params, validate };
@@ -338,14 +448,16 @@ pub fn start(
                 while !stop.load(Ordering::Acquire) {
                     // An interrupted poll (a signal) simply returns early.
                     let _ = poll.poll(&mut events, Some(TICK));
-                    serve(&get, &log, "get_parameters", |req| GetParametersResponse {
-                        values: req
-                            .names
-                            .iter()
-                            .map(|n| raw::ParameterValue::from(state.value(n)))
-                            .collect(),
+                    serve(&mut get, &log, "get_parameters", |req| {
+                        GetParametersResponse {
+                            values: req
+                                .names
+                                .iter()
+                                .map(|n| raw::ParameterValue::from(state.value(n)))
+                                .collect(),
+                        }
                     });
-                    serve(&types, &log, "get_parameter_types", |req| {
+                    serve(&mut types, &log, "get_parameter_types", |req| {
                         GetParameterTypesResponse {
                             values: req
                                 .names
@@ -354,24 +466,26 @@ pub fn start(
                                 .collect(),
                         }
                     });
-                    serve(&set, &log, "set_parameters", |req| SetParametersResponse {
-                        results: req
-                            .parameter
-                            .iter()
-                            .map(|p| state.set(std::slice::from_ref(p)))
-                            .collect(),
+                    serve(&mut set, &log, "set_parameters", |req| {
+                        SetParametersResponse {
+                            results: req
+                                .parameter
+                                .iter()
+                                .map(|p| state.set(std::slice::from_ref(p)))
+                                .collect(),
+                        }
                     });
-                    serve(&atomic, &log, "set_parameters_atomically", |req| {
+                    serve(&mut atomic, &log, "set_parameters_atomically", |req| {
                         SetParametersAtomicallyResponse {
                             result: state.set(&req.parameter),
                         }
                     });
-                    serve(&list, &log, "list_parameters", |req| {
+                    serve(&mut list, &log, "list_parameters", |req| {
                         ListParametersResponse {
                             result: list_parameters(&state.names(), &req.prefixes, req.depth),
                         }
                     });
-                    serve(&describe, &log, "describe_parameters", |req| {
+                    serve(&mut describe, &log, "describe_parameters", |req| {
                         DescribeParametersResponse {
                             values: req.names.iter().map(|n| state.describe(n)).collect(),
                         }
