@@ -253,3 +253,103 @@ fn descriptions_ranges_and_names_are_served() {
     assert!(listed.names.iter().all(|n| n.starts_with("crop.")));
     assert_eq!(listed.prefixes, vec!["crop".to_string()]);
 }
+
+/// Runs an async call on its own thread and waits for it at most `limit` (None past it).
+fn within<T: Send + 'static>(
+    limit: Duration,
+    f: impl std::future::Future<Output = T> + Send + 'static,
+) -> Option<T> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(futures::executor::block_on(f));
+    });
+    rx.recv_timeout(limit).ok()
+}
+
+/// A reply too large for one datagram goes out fragmented, and the DDS layer (RustDDS
+/// 0.15.1) writes fragments with inline QoS that no reader takes (see
+/// src/node/param_services.rs). Whether or not the reply of every parameter arrives, the
+/// client must be answered afterwards: the lost reply must not stall its reader.
+#[test]
+fn a_client_is_answered_after_a_large_reply() {
+    let domain_id = 99;
+    let filter = Filter::start(&domain_id.to_string());
+    filter.wait_for_line("up on domain");
+    let mut node = client_node(domain_id);
+    let qos = QosProfile::publisher_default();
+    let service = |name: &str| Name::new("/barn/filter", name).expect("service name");
+    let list = node
+        .create_client::<ListParametersRequest, ListParametersResponse>(
+            ServiceMapping::Enhanced,
+            &service("list_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "ListParameters"),
+            qos.clone(),
+            qos.clone(),
+        )
+        .expect("list client");
+    let get = node
+        .create_client::<GetParametersRequest, GetParametersResponse>(
+            ServiceMapping::Enhanced,
+            &service("get_parameters"),
+            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+            qos.clone(),
+            qos,
+        )
+        .expect("get client");
+    let node = std::sync::Arc::new(node);
+    let (n, l) = (node.clone(), std::sync::Arc::new(list));
+    let names = bounded(async move {
+        l.wait_for_service(&n).await;
+        l.async_call_service(ListParametersRequest {
+            prefixes: vec![],
+            depth: 0,
+        })
+        .await
+    })
+    .expect("list_parameters answers")
+    .result
+    .names;
+    let get = std::sync::Arc::new(get);
+    let all = names.clone();
+    let (n, g) = (node.clone(), get.clone());
+    let large = within(Duration::from_secs(3), async move {
+        g.wait_for_service(&n).await;
+        g.async_call_service(GetParametersRequest { names: all })
+            .await
+    });
+    let lost = large.is_none();
+    if let Some(reply) = large {
+        let reply = reply.expect("get_parameters answers");
+        assert_eq!(reply.values.len(), names.len());
+        let bytes = cdr_encoding::to_vec::<_, byteorder::LittleEndian>(&reply)
+            .expect("serializes")
+            .len();
+        eprintln!(
+            "the reply of all {} names ({bytes} bytes) arrived",
+            names.len()
+        );
+    }
+    for _ in 0..3 {
+        let (n, g) = (node.clone(), get.clone());
+        let reply = within(LIMIT, async move {
+            g.wait_for_service(&n).await;
+            g.async_call_service(GetParametersRequest {
+                names: vec!["crop.max_z".into()],
+            })
+            .await
+        })
+        .expect("a small request is answered after the large one")
+        .expect("get_parameters answers");
+        assert_eq!(
+            reply
+                .values
+                .into_iter()
+                .map(ParameterValue::from)
+                .collect::<Vec<_>>(),
+            vec![ParameterValue::Double(3.0)]
+        );
+    }
+    if lost {
+        filter.wait_for_line("later replies go out on a new writer");
+    }
+}
