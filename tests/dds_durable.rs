@@ -11,7 +11,8 @@ use serde::Deserialize;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-mod support;
+#[path = "support/process.rs"]
+mod process;
 
 const BAG: &str = env!("CARGO_BIN_EXE_bag");
 const DOMAIN: u16 = 91;
@@ -81,7 +82,7 @@ fn late_transient_local_subscriber_gets_the_depth_newest_last() {
     assert!(
         player.try_wait().expect("wait works").is_none(),
         "bag play ended early: {}",
-        support::process::stderr_text(&mut player)
+        process::stderr_text(&mut player)
     );
     let context =
         Context::with_options(ContextOptions::new().domain_id(DOMAIN)).expect("joins the domain");

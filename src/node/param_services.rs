@@ -21,8 +21,8 @@ use crate::params::{ParamRange, Params};
 use anyhow::{anyhow, Result};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::dds::rustdds::{
-    self, no_key::DataWriter, CDRSerializerAdapter, QosPolicies, SampleIdentity, Timestamp,
-    TopicKind, WriteOptionsBuilder,
+    self, no_key::DataWriter, CDRSerializerAdapter, QosPolicies, SampleIdentity, SequenceNumber,
+    Timestamp, TopicKind, WriteOptionsBuilder,
 };
 use ros2_client::parameters::raw;
 use ros2_client::qos::{History, WhenFull};
@@ -33,8 +33,8 @@ use ros2_client::rcl_interfaces::{
     SetParametersRequest, SetParametersResponse,
 };
 use ros2_client::{
-    Context, Message, Name, Node, NodeName, ParameterValue as RosValue, QosProfile, RmwRequestId,
-    Server, ServiceMapping, ServiceTypeName,
+    Context, Message, MessageInfo, Name, Node, NodeName, ParameterValue as RosValue, QosProfile,
+    RmwRequestId, ServiceTypeName, Subscription,
 };
 use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -242,8 +242,7 @@ const ACK_WAIT: Duration = Duration::from_millis(300);
 /// either. A reply that may have been fragmented and is not acknowledged within
 /// [`ACK_WAIT`] is therefore given up with its writer: a new writer (a new GUID, which
 /// readers match afresh) sends the later replies, so a client that lost one reply keeps
-/// getting answers. ros2-client's `Server` keeps the requests (and, idle, its own reply
-/// writer, so that the node's graph lists the service as before).
+/// getting answers.
 struct Replies<Resp: Message> {
     publisher: rustdds::Publisher,
     topic: rustdds::Topic,
@@ -310,9 +309,12 @@ impl<Resp: Message> Replies<Resp> {
     }
 }
 
-/// One service: ros2-client's server for the requests, our writer for the replies.
+/// One service: a subscription to its requests (ros2-client's, so that the node's graph
+/// lists the service) and our writer of its replies. Not ros2-client's `Server`: its own
+/// reply writer would be a second writer of the replies, and rmw counts a service as
+/// available only when its request readers and reply writers are as many.
 struct Service<Req: Message, Resp: Message> {
-    server: Server<Req, Resp>,
+    requests: Subscription<Req>,
     replies: Replies<Resp>,
 }
 
@@ -324,27 +326,53 @@ fn server<Req, Resp>(
     ty: &str,
 ) -> Result<Service<Req, Resp>>
 where
-    Req: Message + Clone + 'static,
+    Req: Message + 'static,
     Resp: Message + 'static,
 {
     let what = format!("{fqn}/{service}");
-    let name = Name::new(fqn, service).map_err(|e| anyhow!("service {what}: {e:?}"))?;
+    let fail = |e: String| anyhow!("service {what}: {e}");
+    let name = Name::new(fqn, service).map_err(|e| fail(format!("{e:?}")))?;
     let ty = ServiceTypeName::new("rcl_interfaces", ty);
-    let server = node
-        .create_server(
-            ServiceMapping::Enhanced,
-            &name,
-            &ty,
-            service_qos(),
-            service_qos(),
-        )
-        .map_err(|e| anyhow!("service {what}: {e:?}"))?;
     let (ns, base) = fqn.rsplit_once('/').unwrap_or(("", fqn));
     let node_name = NodeName::new(if ns.is_empty() { "/" } else { ns }, base)
-        .map_err(|e| anyhow!("node name {fqn}: {e:?}"))?;
-    let topic = name.to_dds_name("rr", &node_name, "Reply");
-    let replies = Replies::new(context, topic, &ty, &what)?;
-    Ok(Service { server, replies })
+        .map_err(|e| fail(format!("{e:?}")))?;
+    let topic = context
+        .domain_participant()
+        .create_topic(
+            name.to_dds_name("rq", &node_name, "Request"),
+            format!(
+                "{}::srv::dds_::{}_Request_",
+                ty.package_name(),
+                ty.type_name()
+            ),
+            &QosPolicies::from(&service_qos()),
+            TopicKind::NoKey,
+        )
+        .map_err(|e| fail(format!("{e:?}")))?;
+    let requests = node
+        .create_subscription::<Req>(&topic, Some(service_qos()))
+        .map_err(|e| fail(format!("{e:?}")))?;
+    let replies = Replies::new(
+        context,
+        name.to_dds_name("rr", &node_name, "Reply"),
+        &ty,
+        &what,
+    )?;
+    Ok(Service { requests, replies })
+}
+
+/// The identity of a request as rmw_fastrtps sends it: the related sample identity of
+/// its inline QoS (the client's GUID and the request's number), else the request's own;
+/// Fast DDS may leave the number unknown, then the request's own number stands.
+fn request_id(info: &MessageInfo) -> RmwRequestId {
+    let mut id = info.related_request_id().unwrap_or(RmwRequestId {
+        writer_gid: info.publisher_gid(),
+        sequence_number: info.sequence_number(),
+    });
+    if id.sequence_number == i64::from(SequenceNumber::UNKNOWN) {
+        id.sequence_number = info.sequence_number();
+    }
+    id
 }
 
 /// Answers every pending request of one service.
@@ -354,12 +382,12 @@ fn serve<Req, Resp>(
     what: &str,
     answer: impl Fn(Req) -> Resp,
 ) where
-    Req: Message + Clone + 'static,
+    Req: Message + 'static,
     Resp: Message + 'static,
 {
     loop {
-        match service.server.receive_request() {
-            Ok(Some((id, req))) => service.replies.send(id, answer(req), log),
+        match service.requests.take() {
+            Ok(Some((req, info))) => service.replies.send(request_id(&info), answer(req), log),
             Ok(None) => break,
             Err(e) => {
                 log.warn(format!("{what}: bad request: {e:?}"));
@@ -424,17 +452,17 @@ pub fn start(
     {
         let r = poll.registry();
         let watch = |e: std::io::Error| anyhow!("cannot watch the parameter services: {e}");
-        r.register(&mut get.server, Token(0), Interest::READABLE)
+        r.register(&mut get.requests, Token(0), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut types.server, Token(1), Interest::READABLE)
+        r.register(&mut types.requests, Token(1), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut set.server, Token(2), Interest::READABLE)
+        r.register(&mut set.requests, Token(2), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut atomic.server, Token(3), Interest::READABLE)
+        r.register(&mut atomic.requests, Token(3), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut list.server, Token(4), Interest::READABLE)
+        r.register(&mut list.requests, Token(4), Interest::READABLE)
             .map_err(watch)?;
-        r.register(&mut describe.server, Token(5), Interest::READABLE)
+        r.register(&mut describe.requests, Token(5), Interest::READABLE)
             .map_err(watch)?;
     }
     let state = State { params, validate };
