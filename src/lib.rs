@@ -9,6 +9,7 @@
 //! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
 //!   shared by the stages and the node runtime without tying the stages to it;
 //! - [`scan`]: the whole chain in-process on scan files, the ground found.
+//! - [`classify`]: VFH signatures (PCL's) and the model library that picks the animal.
 //! - [`track`], [`markers`]: the measurer node's transport-free parts (an animal over
 //!   frames as one track with a robust combined estimate; a measurement as RViz markers).
 
@@ -16,6 +17,7 @@ pub mod accuracy;
 pub mod bag;
 pub mod calibrate;
 pub mod camera;
+pub mod classify;
 pub mod cloud;
 pub mod filter;
 pub mod geometry;

@@ -1,0 +1,11 @@
+//! The classifier stage: which of the segmenter's clusters is the animal, and of which
+//! species, from Viewpoint Feature Histograms matched against a library of known
+//! clusters (the cattle paper's method).
+//!
+//! | step | module | follows | checked by |
+//! |---|---|---|---|
+//! | VFH signature | [`vfh`] | PCL 1.13 `VFHEstimation` (`VFHSignature308`) | `tests/vfh_pcl.rs`, beside `pcl_normal_estimation` + `pcl_vfh_estimation` |
+
+pub mod vfh;
+
+pub use vfh::{pair_features, vfh, Vfh, VfhError, VfhParams, VFH_LEN};
