@@ -254,16 +254,29 @@ pub enum Clutter {
     /// A feed bin (a 0.8 x 0.5 x 0.6 m box) behind the stall bars, x = 1.3 to 2.1,
     /// y = 1.0 to 1.5.
     FeedBin,
+    /// A tubular gate (1.2 m long, 1.1 m high, four rails) on the camera's side of the
+    /// animal, x = -2.4 to -1.2, y = -0.9.
+    Gate,
+    /// A round bale (1.2 m across, 1.2 m long, lying along y) at x = 1.9, y = 0.5.
+    Bale,
 }
 
 impl Clutter {
-    pub const ALL: [Clutter; 3] = [Clutter::SecondAnimal, Clutter::Person, Clutter::FeedBin];
+    pub const ALL: [Clutter; 5] = [
+        Clutter::SecondAnimal,
+        Clutter::Person,
+        Clutter::FeedBin,
+        Clutter::Gate,
+        Clutter::Bale,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Clutter::SecondAnimal => "second_animal",
             Clutter::Person => "person",
             Clutter::FeedBin => "feed_bin",
+            Clutter::Gate => "gate",
+            Clutter::Bale => "bale",
         }
     }
 }
@@ -276,7 +289,9 @@ impl FromStr for Clutter {
             .into_iter()
             .find(|c| c.name() == s.trim())
             .ok_or_else(|| {
-                format!("'{s}' is not clutter: must be second_animal, person or feed_bin")
+                format!(
+                    "'{s}' is not clutter: must be second_animal, person, feed_bin, gate or bale"
+                )
             })
     }
 }
@@ -296,48 +311,101 @@ pub fn add_clutter(scene: &mut Scene, clutter: Clutter, species: Species, dims: 
                 },
             );
         }
-        Clutter::Person => {
-            let (x, y) = (0.9, -1.3);
-            let leg = |dy: f64| Shape::Capsule {
-                a: Vec3::new(x, y + dy, 0.06),
-                b: Vec3::new(x, y + dy, 0.85),
-                radius: 0.06,
-            };
-            scene.add(leg(0.1), Label::Person);
-            scene.add(leg(-0.1), Label::Person);
-            scene.add(
-                Shape::ellipsoid(
-                    Vec3::new(x, y, 1.2),
-                    Vec3::new(0.13, 0.22, 0.33),
-                    rot_z(0.0),
-                ),
-                Label::Person,
-            );
-            for dy in [0.27, -0.27] {
-                scene.add(
-                    Shape::Capsule {
-                        a: Vec3::new(x, y + dy, 1.42),
-                        b: Vec3::new(x + 0.05, y + dy, 0.85),
-                        radius: 0.045,
-                    },
-                    Label::Person,
-                );
-            }
-            scene.add(
-                Shape::Sphere {
-                    center: Vec3::new(x, y, 1.64),
-                    radius: 0.11,
-                },
-                Label::Person,
-            );
-        }
+        Clutter::Person => add_person(scene, 0.9, -1.3, 1.0),
         Clutter::FeedBin => {
             scene.add(
                 Shape::aabb(Vec3::new(1.3, 1.0, 0.0), Vec3::new(2.1, 1.5, 0.6)),
                 Label::FeedBin,
             );
         }
+        Clutter::Gate => add_gate(
+            scene,
+            Vec3::new(-2.4, -0.9, 0.0),
+            Vec3::new(-1.2, -0.9, 0.0),
+            1.1,
+        ),
+        Clutter::Bale => add_round_bale(scene, Vec3::new(1.9, 0.5, 0.6), Vec3::y(), 0.6, 1.2),
     }
+}
+
+/// Adds a person standing at `(x, y)` (feet on the floor, facing -x), 1.75 m tall at
+/// `scale` 1 (every dimension scaled by `scale`).
+pub fn add_person(scene: &mut Scene, x: f64, y: f64, scale: f64) {
+    let s = scale;
+    let leg = |dy: f64| Shape::Capsule {
+        a: Vec3::new(x, y + s * dy, s * 0.06),
+        b: Vec3::new(x, y + s * dy, s * 0.85),
+        radius: s * 0.06,
+    };
+    scene.add(leg(0.1), Label::Person);
+    scene.add(leg(-0.1), Label::Person);
+    scene.add(
+        Shape::ellipsoid(
+            Vec3::new(x, y, s * 1.2),
+            Vec3::new(s * 0.13, s * 0.22, s * 0.33),
+            rot_z(0.0),
+        ),
+        Label::Person,
+    );
+    for dy in [0.27, -0.27] {
+        scene.add(
+            Shape::Capsule {
+                a: Vec3::new(x, y + s * dy, s * 1.42),
+                b: Vec3::new(x + s * 0.05, y + s * dy, s * 0.85),
+                radius: s * 0.045,
+            },
+            Label::Person,
+        );
+    }
+    scene.add(
+        Shape::Sphere {
+            center: Vec3::new(x, y, s * 1.64),
+            radius: s * 0.11,
+        },
+        Label::Person,
+    );
+}
+
+/// Adds a tubular gate standing on the floor from `a` to `b` (their z ignored):
+/// two posts `height` high and four evenly spaced rails, pipes of 3 cm radius.
+pub fn add_gate(scene: &mut Scene, a: Vec3, b: Vec3, height: f64) {
+    let (a, b) = (Vec3::new(a.x, a.y, 0.0), Vec3::new(b.x, b.y, 0.0));
+    let up = Vec3::new(0.0, 0.0, height);
+    for p in [a, b] {
+        scene.add(
+            Shape::Cylinder {
+                a: p,
+                b: p + up,
+                radius: 0.035,
+            },
+            Label::Gate,
+        );
+    }
+    for k in 1..=4 {
+        let z = Vec3::new(0.0, 0.0, height * (0.05 + 0.95 * f64::from(k) / 4.0) - 0.03);
+        scene.add(
+            Shape::Cylinder {
+                a: a + z,
+                b: b + z,
+                radius: 0.03,
+            },
+            Label::Gate,
+        );
+    }
+}
+
+/// Adds a round bale: a cylinder of `radius`, `length` long along `axis` (unit),
+/// centred at `center`.
+pub fn add_round_bale(scene: &mut Scene, center: Vec3, axis: Vec3, radius: f64, length: f64) {
+    let half = 0.5 * length * axis.normalize();
+    scene.add(
+        Shape::Cylinder {
+            a: center - half,
+            b: center + half,
+            radius,
+        },
+        Label::Bale,
+    );
 }
 
 /// The calibration scene's objects (barn frame): spheres of radius

@@ -85,7 +85,7 @@ pub fn info() -> NodeInfo {
             p("animal.speed_mps", V::Double(0.0), "walking speed along the heading, m/s; frame i at i / rate_hz s (0: standing)"),
             p("animal.seed", V::Integer(-1), "seed of the individual variation (-1: the seed parameter's value), so several cameras with their own noise seeds see one animal"),
             p("scene.layout", V::String("barn".into()), "barn (the barn with the animal) or calibration (spheres r 0.15 m and 0.3 m cubes at 1.5-3.0 m from the default camera, no animal, no truth)"),
-            p("scene.clutter", V::StringArray(Vec::new()), "other things in the barn: any of second_animal, person, feed_bin"),
+            p("scene.clutter", V::StringArray(Vec::new()), "other things in the barn: any of second_animal, person, feed_bin, gate, bale"),
             p("noise.sigma_a", V::Double(sensor.sigma_a), "range noise sigma = sigma_a + sigma_b * range^2: constant part, m"),
             p("noise.sigma_b", V::Double(sensor.sigma_b), "range noise growth with range^2, 1/m"),
             p("noise.dropout", V::Double(sensor.dropout), "probability that a pixel with a return reports none, [0, 1]"),

@@ -9,6 +9,8 @@ pub enum Label {
     Floor = 1,
     Wall = 2,
     StallBar = 3,
+    /// A tubular gate (clutter).
+    Gate = 4,
     Torso = 10,
     Neck = 11,
     Head = 12,
@@ -17,6 +19,8 @@ pub enum Label {
     Person = 20,
     /// A feed bin (clutter).
     FeedBin = 21,
+    /// A bale of hay or straw (clutter).
+    Bale = 22,
     /// An object of known size in the calibration scene.
     Calibration = 30,
 }

@@ -254,7 +254,7 @@ mod tests {
         let a = plain.truth(0).expect("animal").expect("measures");
         let b = busy.truth(0).expect("animal").expect("measures");
         assert_eq!(a, b);
-        for label in [Label::Person, Label::FeedBin] {
+        for label in [Label::Person, Label::FeedBin, Label::Gate, Label::Bale] {
             assert!(busy.scene().objects().iter().any(|o| o.label == label));
         }
     }

@@ -6,6 +6,8 @@
 //! |---|---|---|---|
 //! | VFH signature | [`vfh`] | PCL 1.13 `VFHEstimation` (`VFHSignature308`) | `tests/vfh_pcl.rs`, beside `pcl_normal_estimation` + `pcl_vfh_estimation` |
 
+pub mod library;
 pub mod vfh;
 
+pub use library::{Entry, Library, LibraryError, Neighbour, Search};
 pub use vfh::{pair_features, vfh, Vfh, VfhError, VfhParams, VFH_LEN};

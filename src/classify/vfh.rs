@@ -22,8 +22,8 @@
 //! - every one of f1, f2, f3 is binned as `floor(45 (f + pi) / (2 pi))`, clamped to
 //!   `[0, 44]`; f2 and f3 lie in `[-1, 1]`, so they fill only bins 15 to 29 of their 45;
 //! - with `normalize_bins` (the default) each pair adds `100 / (N - 1)` and each viewpoint
-//!   bin `100 / N`, N the number of points: the three angle blocks then sum to about 100
-//!   each (a pair at the centroid itself, or along the mean normal, is skipped but still
+//!   bin `100 / N`, N the number of points: the three angle blocks then sum to `100 N / (N - 1)`
+//!   each at most (a pair at the centroid itself, or along the mean normal, is skipped but still
 //!   counted in N) and the viewpoint block to 100;
 //! - the viewpoint direction is normalized as PCL's homogeneous 4-vector
 //!   `(viewpoint - centroid, -1)`, so `n . d` is scaled by `r / sqrt(r^2 + 1)`, r the
@@ -321,9 +321,11 @@ mod tests {
         let h = vfh(&p, &n, &VfhParams::default()).expect("vfh");
         let block =
             |b: usize, len: usize| -> f64 { h.0[b..b + len].iter().map(|&v| f64::from(v)).sum() };
+        // Each of the 500 pairs adds 100 / 499.
+        let full = 100.0 * 500.0 / 499.0;
         for b in 0..3 {
             let s = block(b * PAIR_BINS, PAIR_BINS);
-            assert!(s <= 100.0 + 1e-3 && s > 99.0, "block {b}: {s}");
+            assert!((s - full).abs() < 1e-2, "block {b}: {s}");
         }
         assert_eq!(block(3 * PAIR_BINS, PAIR_BINS), 0.0, "no size component");
         let vp = block(4 * PAIR_BINS, VIEWPOINT_BINS);
