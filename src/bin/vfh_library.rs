@@ -1,38 +1,512 @@
-//! `vfh_library`: VFH signatures of clouds, and the model library the classifier matches
-//! against (see `livestock_perception::classify`).
+//! `vfh_library`: VFH signatures of clouds, the model library the classifier matches
+//! against (build it, describe it), and the classifier's evaluation on held-out simulated
+//! scenes (see `livestock_perception::classify`).
 
 use anyhow::{bail, Context, Result};
-use livestock_perception::classify::{vfh, VfhParams};
+use livestock_perception::bag::BagReader;
+use livestock_perception::camera::{Species, Trunk};
+use livestock_perception::classify::library::ANIMAL;
+use livestock_perception::classify::scenes::{draw, simulate};
+use livestock_perception::classify::classifier::extent;
+use livestock_perception::classify::{
+    signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, VfhParams,
+};
+use livestock_perception::cloud::Cloud;
 use livestock_perception::io::read_cloud;
+use livestock_perception::normals::normals_from_fields;
+use livestock_perception::msg::{PointCloud2, RosMessage};
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::ExitCode;
+use std::time::Instant;
 
-fn signature(path: &Path) -> Result<()> {
-    let cloud = read_cloud(path).with_context(|| format!("reading {}", path.display()))?;
-    let normals = match (
-        cloud.field("normal_x"),
-        cloud.field("normal_y"),
-        cloud.field("normal_z"),
-    ) {
-        (Some(x), Some(y), Some(z)) => {
-            let (x, y, z) = (x.to_f32_vec(), y.to_f32_vec(), z.to_f32_vec());
-            (0..cloud.len())
-                .map(|i| [x[i], y[i], z[i]])
-                .collect::<Vec<_>>()
-        }
-        _ => bail!("{}: no normal_x/normal_y/normal_z fields", path.display()),
+/// The normal-estimation radius of libraries built here unless `--normal-radius` says.
+const NORMAL_RADIUS_M: f64 = 0.075;
+/// First seed of the held-out scenes (`confusion`); the shipped library uses seeds below.
+const HELD_OUT_SEED: u64 = 90_000;
+
+const USAGE: &str = "\
+usage:
+  vfh_library build -o LIB [--sim [--scenes N] [--seed S]] [--normal-radius R]
+                    [--viewpoint x,y,z] [SPECIES/CLASS=PATH ...]
+  vfh_library info LIB
+  vfh_library signature CLOUD [--viewpoint x,y,z] [--normal-radius R]
+  vfh_library confusion [--library LIB] [--scenes N] [--seed S] [--search linear|kdtree]
+  vfh_library bench [--library LIB] [--queries N]
+
+build     makes a library file (format: livestock_perception/vfh_library version 1, see
+          the classify::library docs). --sim: simulated cluttered barn scenes, N per
+          species and trunk family (default 150) from seed S (default 1): every cluster
+          labelled by the simulator (animal, wall, gate, stall_bar, person, bale,
+          feed_bin, occluded_animal, floor). SPECIES/CLASS=PATH: labelled clusters from
+          files: a cloud file (PCD, PLY, text; z up, ground z = 0, as the segmenter's
+          ground frame) is one cluster; a bag (.mcap) gives one
+          cluster per PointCloud2 message (with a `label` field: the points of label 0).
+          SPECIES is cattle, sheep or - (not an animal); CLASS is animal or what the
+          cluster is. Clusters from files are seen from --viewpoint (default 0,0,0: the
+          origin of their frame, as PCL assumes).
+          The shipped library: vfh_library build --sim -o models/vfh_library.txt
+info      format, version, normal radius, entries by class and species.
+signature prints the 308 values of a cloud's VFH (PCL's VFHSignature308, PCL's
+          defaults), with the normals in its normal_x/normal_y/normal_z fields as PCL
+          writes them, or estimated first (radius R, default 0.075 m) towards the
+          viewpoint (default 0,0,0, as pcl_normal_estimation).
+confusion runs the classifier on held-out simulated scenes (seeds from 90000 unless
+          --seed; never used for the shipped library), N per species and trunk (default
+          100), and prints the confusion table (true class x decision) and the frame
+          rates: animal accepted with every other cluster rejected, and species right.
+bench     times the exact nearest-neighbour search of a library: linear scan against the
+          kiddo k-d tree, on the library's own signatures as queries.
+";
+
+fn parse_vec3(flag: &str, text: &str) -> Result<[f32; 3]> {
+    let v: Vec<f32> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{flag} {text}: not three comma-separated numbers"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
+        _ => bail!("{flag} {text}: three finite numbers x,y,z are needed"),
+    }
+}
+
+/// `--flag value` pairs and positional arguments.
+struct Args {
+    flags: BTreeMap<String, String>,
+    switches: Vec<String>,
+    positional: Vec<String>,
+}
+
+fn parse(args: &[String], with_value: &[&str], switches: &[&str]) -> Result<Args> {
+    let mut out = Args {
+        flags: BTreeMap::new(),
+        switches: Vec::new(),
+        positional: Vec::new(),
     };
-    let h = vfh(cloud.points(), &normals, &VfhParams::default())?;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        if with_value.contains(&a.as_str()) {
+            let v = it.next().with_context(|| format!("{a} needs a value"))?;
+            out.flags.insert(a.clone(), v.clone());
+        } else if switches.contains(&a.as_str()) {
+            out.switches.push(a.clone());
+        } else if a.starts_with("--") || (a.starts_with('-') && a.len() > 1) {
+            bail!("unknown option {a}\n\n{USAGE}");
+        } else {
+            out.positional.push(a.clone());
+        }
+    }
+    Ok(out)
+}
+
+impl Args {
+    fn number<T: std::str::FromStr>(&self, flag: &str, default: T) -> Result<T> {
+        match self.flags.get(flag) {
+            None => Ok(default),
+            Some(v) => v
+                .parse()
+                .map_err(|_| anyhow::anyhow!("{flag} {v}: not a valid number")),
+        }
+    }
+}
+
+fn normal_radius(a: &Args) -> Result<f64> {
+    let r: f64 = a.number("--normal-radius", NORMAL_RADIUS_M)?;
+    if !(r.is_finite() && r > 0.0) {
+        bail!("--normal-radius must be > 0, got {r}");
+    }
+    Ok(r)
+}
+
+fn signature_cmd(args: &[String]) -> Result<()> {
+    let a = parse(args, &["--viewpoint", "--normal-radius"], &[])?;
+    let [path] = a.positional.as_slice() else {
+        bail!("signature needs one CLOUD\n\n{USAGE}");
+    };
+    let viewpoint = match a.flags.get("--viewpoint") {
+        Some(v) => parse_vec3("--viewpoint", v)?,
+        None => [0.0; 3],
+    };
+    let cloud = read_cloud(Path::new(path)).with_context(|| format!("reading {path}"))?;
+    let h = match normals_from_fields(&cloud) {
+        Some(normals) => {
+            let n: Vec<[f32; 3]> = normals.iter().map(|n| n.normal).collect();
+            vfh(
+                cloud.points(),
+                &n,
+                &VfhParams {
+                    viewpoint,
+                    ..VfhParams::default()
+                },
+            )?
+        }
+        None => signature(cloud.points(), normal_radius(&a)?, viewpoint)?,
+    };
     let text: Vec<String> = h.0.iter().map(|v| format!("{v}")).collect();
     println!("{}", text.join(" "));
     Ok(())
 }
 
+fn species_name(s: Species) -> &'static str {
+    match s {
+        Species::Cattle => "cattle",
+        Species::Sheep => "sheep",
+    }
+}
+
+/// Labelled simulated clusters of `scenes` scenes per species and trunk from `seed`.
+fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<Vec<Entry>> {
+    let mut entries = Vec::new();
+    for species in [Species::Cattle, Species::Sheep] {
+        for trunk in Trunk::ALL {
+            for index in 0..scenes {
+                let d = draw(species, trunk, seed, index);
+                let frame = match simulate(&d) {
+                    Ok(f) => f,
+                    Err(e) => {
+                        eprintln!("scene {} {} {index}: skipped: {e}", species_name(species), trunk.name());
+                        continue;
+                    }
+                };
+                let labels = frame.clusters.field("label").context("label field")?.to_u32_vec();
+                for t in &frame.truth {
+                    if t.purity < 0.8 || t.len < 30 {
+                        continue;
+                    }
+                    let points: Vec<[f32; 3]> = frame
+                        .clusters
+                        .points()
+                        .iter()
+                        .zip(&labels)
+                        .filter(|(_, l)| **l == t.label)
+                        .map(|(p, _)| *p)
+                        .collect();
+                    let Ok(sig) = signature(&points, radius, frame.viewpoint) else {
+                        continue;
+                    };
+                    entries.push(Entry {
+                        species: t.species.map(|s| species_name(s).to_string()),
+                        class: t.class.to_string(),
+                        top_m: extent(&points).0,
+                        source: format!(
+                            "sim:seed={seed},scene={index},trunk={},build={},points={}",
+                            trunk.name(),
+                            d.case.build,
+                            t.len
+                        ),
+                        view: d.view(),
+                        signature: sig,
+                    });
+                }
+            }
+        }
+    }
+    Ok(entries)
+}
+
+/// The clusters of one `SPECIES/CLASS=PATH` input.
+fn file_clusters(path: &Path) -> Result<Vec<Vec<[f32; 3]>>> {
+    let of = |c: &Cloud| -> Vec<[f32; 3]> {
+        match c.field("label") {
+            Some(l) => c
+                .points()
+                .iter()
+                .zip(l.to_u32_vec())
+                .filter(|(_, l)| *l == 0)
+                .map(|(p, _)| *p)
+                .collect(),
+            None => c.points().to_vec(),
+        }
+    };
+    if path.extension().is_some_and(|e| e == "mcap") {
+        let mut out = Vec::new();
+        for m in BagReader::open(path).with_context(|| format!("opening {}", path.display()))? {
+            let m = m.with_context(|| format!("reading {}", path.display()))?;
+            if m.type_name() == PointCloud2::TYPE_NAME {
+                out.push(of(&m.decode_cloud()?));
+            }
+        }
+        if out.is_empty() {
+            bail!("{}: no PointCloud2 messages", path.display());
+        }
+        Ok(out)
+    } else {
+        Ok(vec![of(&read_cloud(path).with_context(|| format!("reading {}", path.display()))?)])
+    }
+}
+
+fn build_cmd(args: &[String]) -> Result<()> {
+    let a = parse(
+        args,
+        &["-o", "--scenes", "--seed", "--normal-radius", "--viewpoint"],
+        &["--sim"],
+    )?;
+    let out = a.flags.get("-o").context("build needs -o LIB")?;
+    let radius = normal_radius(&a)?;
+    let viewpoint = match a.flags.get("--viewpoint") {
+        Some(v) => parse_vec3("--viewpoint", v)?,
+        None => [0.0; 3],
+    };
+    let mut entries = Vec::new();
+    if a.switches.iter().any(|s| s == "--sim") {
+        let scenes: u64 = a.number("--scenes", 150)?;
+        let seed: u64 = a.number("--seed", 1)?;
+        if seed >= HELD_OUT_SEED {
+            bail!("--seed {seed}: seeds from {HELD_OUT_SEED} are held out for `confusion`");
+        }
+        let t0 = Instant::now();
+        entries.extend(sim_entries(scenes, seed, radius)?);
+        eprintln!("simulated {} clusters in {:.1} s", entries.len(), t0.elapsed().as_secs_f64());
+    }
+    for input in &a.positional {
+        let (label, path) = input
+            .split_once('=')
+            .with_context(|| format!("`{input}` is not SPECIES/CLASS=PATH"))?;
+        let (species, class) = label
+            .split_once('/')
+            .with_context(|| format!("`{label}` is not SPECIES/CLASS"))?;
+        if !matches!(species, "cattle" | "sheep" | "-") {
+            bail!("`{input}`: species must be cattle, sheep or -");
+        }
+        if class == ANIMAL && species == "-" {
+            bail!("`{input}`: an animal needs a species");
+        }
+        for (k, points) in file_clusters(Path::new(path))?.iter().enumerate() {
+            let sig = signature(points, radius, viewpoint)
+                .with_context(|| format!("{path}: cluster {k}"))?;
+            entries.push(Entry {
+                species: (species != "-").then(|| species.to_string()),
+                class: class.to_string(),
+                top_m: extent(points).0,
+                source: format!("file:{path}#{k}"),
+                view: format!("viewpoint={},{},{}", viewpoint[0], viewpoint[1], viewpoint[2]),
+                signature: sig,
+            });
+        }
+    }
+    if entries.is_empty() {
+        bail!("nothing to build from: give --sim or SPECIES/CLASS=PATH inputs");
+    }
+    let lib = Library::new(radius, entries)?;
+    std::fs::write(out, lib.to_text()).with_context(|| format!("writing {out}"))?;
+    print_info(&lib, out);
+    Ok(())
+}
+
+fn print_info(lib: &Library, path: &str) {
+    let mut counts: BTreeMap<(String, String), usize> = BTreeMap::new();
+    for e in lib.entries() {
+        *counts
+            .entry((e.class.clone(), e.species.clone().unwrap_or_else(|| "-".into())))
+            .or_default() += 1;
+    }
+    println!("library {path}");
+    println!("format livestock_perception/vfh_library version 1, 308 bins");
+    println!("normal radius {} m, viewpoint: the camera", lib.normal_radius_m);
+    println!("entries {}", lib.len());
+    for ((class, species), n) in counts {
+        println!("  {class:<16} {species:<7} {n}");
+    }
+}
+
+fn info_cmd(args: &[String]) -> Result<()> {
+    let [path] = args else {
+        bail!("info needs one LIB\n\n{USAGE}");
+    };
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {path}"))?;
+    let lib = Library::from_text(&text).with_context(|| path.clone())?;
+    print_info(&lib, path);
+    Ok(())
+}
+
+fn classifier(a: &Args) -> Result<Classifier> {
+    let mut params = ClassifierParams::default();
+    if let Some(l) = a.flags.get("--library") {
+        params.library_file = l.clone();
+    }
+    if let Some(s) = a.flags.get("--search") {
+        params.search = s.parse::<Search>().map_err(anyhow::Error::msg)?;
+    }
+    if let Some(d) = a.flags.get("--max-distance") {
+        params.max_distance = d.parse().context("--max-distance: not a number")?;
+    }
+    Ok(Classifier::new(params)?)
+}
+
+fn confusion_cmd(args: &[String]) -> Result<()> {
+    let a = parse(args, &["--library", "--scenes", "--seed", "--search", "--max-distance"], &[])?;
+    let c = classifier(&a)?;
+    let scenes: u64 = a.number("--scenes", 100)?;
+    let seed: u64 = a.number("--seed", HELD_OUT_SEED)?;
+    // true class -> decision -> count
+    let mut table: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
+    let (mut frames, mut frames_ok, mut species_ok, mut with_animal) = (0usize, 0usize, 0usize, 0usize);
+    let mut times = Vec::new();
+    let mut failures = Vec::new();
+    for species in [Species::Cattle, Species::Sheep] {
+        for trunk in Trunk::ALL {
+            for index in 0..scenes {
+                let d = draw(species, trunk, seed, index);
+                let Ok(frame) = simulate(&d) else { continue };
+                let t0 = Instant::now();
+                let decisions = c.classify(&frame.clusters, frame.viewpoint)?;
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+                frames += 1;
+                let mut ok = true;
+                let mut has_animal = false;
+                let mut sp_ok = true;
+                for dec in &decisions {
+                    let truth = &frame.truth[dec.label as usize];
+                    let class = if truth.purity < 0.5 { "mixed" } else { truth.class };
+                    let is_animal = class == "animal";
+                    has_animal |= is_animal;
+                    let verdict = if dec.accepted {
+                        format!("accepted {}", dec.species.as_deref().unwrap_or("-"))
+                    } else {
+                        "rejected".to_string()
+                    };
+                    *table.entry(class.to_string()).or_default().entry(verdict).or_default() += 1;
+                    if dec.accepted != is_animal {
+                        ok = false;
+                    }
+                    if dec.accepted && is_animal && dec.species.as_deref() != Some(species_name(species)) {
+                        sp_ok = false;
+                    }
+                }
+                if !has_animal {
+                    // the animal was not segmented as one cluster of its own: a failure
+                    // of the frame, counted against us
+                    ok = false;
+                    *table.entry("animal".into()).or_default().entry("not segmented".into()).or_default() += 1;
+                }
+                with_animal += usize::from(has_animal);
+                frames_ok += usize::from(ok);
+                species_ok += usize::from(ok && sp_ok);
+                if !ok || !sp_ok {
+                    failures.push(format!(
+                        "{} {} scene {index}: {}",
+                        species_name(species),
+                        trunk.name(),
+                        decisions
+                            .iter()
+                            .map(|dec| format!(
+                                "[{} {} pts: {} -> {} {:.1}{}]",
+                                frame.truth[dec.label as usize].class,
+                                dec.points,
+                                dec.class.as_deref().unwrap_or("none"),
+                                dec.species.as_deref().unwrap_or("-"),
+                                dec.distance,
+                                if dec.accepted { " ACCEPTED" } else { "" }
+                            ))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    ));
+                }
+            }
+        }
+    }
+    let verdicts: Vec<String> = {
+        let mut v: Vec<String> = table.values().flat_map(|m| m.keys().cloned()).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    println!(
+        "held-out scenes: seed {seed}, {scenes} per species and trunk family, library {} ({} entries), max_distance {}",
+        if c.params.library_file.is_empty() { "shipped" } else { &c.params.library_file },
+        c.library().len(),
+        c.params.max_distance
+    );
+    print!("| true class |");
+    for v in &verdicts {
+        print!(" {v} |");
+    }
+    println!();
+    print!("|---|");
+    for _ in &verdicts {
+        print!("---|");
+    }
+    println!();
+    for (class, row) in &table {
+        print!("| {class} |");
+        for v in &verdicts {
+            print!(" {} |", row.get(v).copied().unwrap_or(0));
+        }
+        println!();
+    }
+    let pct = |n: usize| 100.0 * n as f64 / frames.max(1) as f64;
+    println!("frames {frames} (animal segmented as its own cluster in {with_animal})");
+    println!("animal accepted and every other cluster rejected: {frames_ok} ({:.1} %)", pct(frames_ok));
+    println!("... and species right: {species_ok} ({:.1} %)", pct(species_ok));
+    times.sort_by(f64::total_cmp);
+    if !times.is_empty() {
+        println!(
+            "classification per frame (normals + VFH + lookup, all clusters): median {:.2} ms, max {:.2} ms",
+            times[times.len() / 2],
+            times[times.len() - 1]
+        );
+    }
+    for f in failures.iter().take(20) {
+        println!("failed: {f}");
+    }
+    Ok(())
+}
+
+fn bench_cmd(args: &[String]) -> Result<()> {
+    let a = parse(args, &["--library", "--queries"], &[])?;
+    let mut params = ClassifierParams::default();
+    if let Some(l) = a.flags.get("--library") {
+        params.library_file = l.clone();
+    }
+    params.search = Search::KdTree;
+    let c = Classifier::new(params)?;
+    let lib = c.library();
+    let n: usize = a.number("--queries", 500)?;
+    let queries: Vec<_> = lib
+        .entries()
+        .iter()
+        .cycle()
+        .take(n)
+        .map(|e| (e.signature.clone(), e.top_m))
+        .collect();
+    let mut results = Vec::new();
+    for search in [Search::Linear, Search::KdTree] {
+        let mut runs = Vec::new();
+        for _ in 0..5 {
+            let t0 = Instant::now();
+            let mut sink = 0usize;
+            for q in &queries {
+                sink += lib.nearest(&q.0, q.1, 5, search)[0].index;
+            }
+            std::hint::black_box(sink);
+            runs.push(t0.elapsed().as_secs_f64() * 1e6 / n as f64);
+        }
+        runs.sort_by(f64::total_cmp);
+        results.push((search, runs[2]));
+    }
+    println!("| search | library entries | per query (5 nearest, L1), median of 5 runs |");
+    println!("|---|---|---|");
+    for (s, us) in &results {
+        println!("| {s:?} | {} | {us:.1} us |", lib.len());
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    let rest = args.get(1..).unwrap_or(&[]);
     let r = match args.first().map(String::as_str) {
-        Some("signature") if args.len() == 2 => signature(Path::new(&args[1])),
-        _ => Err(anyhow::anyhow!("usage: vfh_library signature CLOUD")),
+        Some("build") => build_cmd(rest),
+        Some("info") => info_cmd(rest),
+        Some("signature") => signature_cmd(rest),
+        Some("confusion") => confusion_cmd(rest),
+        Some("bench") => bench_cmd(rest),
+        Some("--help" | "-h" | "help") => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        _ => Err(anyhow::anyhow!("{USAGE}")),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -42,3 +516,4 @@ fn main() -> ExitCode {
         }
     }
 }
+

@@ -242,6 +242,11 @@ pub fn add_barn(scene: &mut Scene) {
     }
 }
 
+/// Adds only the floor (a barn whose walls and bars are placed by the caller).
+pub fn add_barn_free(scene: &mut Scene) {
+    scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
+}
+
 /// Things in the barn besides the measured animal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Clutter {

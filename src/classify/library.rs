@@ -23,13 +23,14 @@
 //!   h the camera's height);
 //! - `entries`: how many `entry` lines follow.
 //!
-//! Then one line per signature, five tab-separated columns:
+//! Then one line per signature, six tab-separated columns:
 //!
 //! ```text
-//! entry <species> <class> <source> <view> <308 space-separated bins>
+//! entry <species> <class> <top_m> <source> <view> <308 space-separated bins>
 //! ```
 //!
-//! `species` is `cattle`, `sheep` or `-` (not an animal); `class` is `animal` for the
+//! `top_m` is the cluster's highest point above the ground, metres (the segmenter's
+//! ground frame: z up, ground z = 0); `species` is `cattle`, `sheep` or `-` (not an animal); `class` is `animal` for the
 //! animal to measure, anything else (`wall`, `gate`, `stall_bar`, `person`, `bale`,
 //! `feed_bin`, `occluded_animal`, `floor`, ...) for a cluster to reject; `source` and
 //! `view` are free text without tabs (where the cluster came from, and how it was seen).
@@ -39,9 +40,11 @@
 //!
 //! # Search
 //!
-//! L1 (Manhattan) distance between signatures, the k nearest ([`Library::nearest`]).
-//! Two exact searches give the same neighbours: a linear scan ([`Search::Linear`]) and a
-//! kiddo k-d tree over the 308 dimensions ([`Search::KdTree`]). `vfh_library bench`
+//! L1 (Manhattan) distance between signatures, plus `size_weight` times the difference
+//! of `top_m` (VFH is blind to scale; the height tells a lamb from a cow and a wall from
+//! either), the k nearest ([`Library::nearest`]). Two exact searches give the same
+//! neighbours: a linear scan ([`Search::Linear`]) and a kiddo k-d tree over the 309
+//! dimensions ([`Search::KdTree`]). `vfh_library bench`
 //! times both on a library; see the README for which is faster at the shipped size.
 
 use super::vfh::{Vfh, VFH_LEN};
@@ -69,6 +72,8 @@ pub struct Entry {
     pub source: String,
     /// How it was seen.
     pub view: String,
+    /// The cluster's highest point above the ground, metres.
+    pub top_m: f32,
     /// The signature.
     pub signature: Vfh,
 }
@@ -147,8 +152,16 @@ pub struct Library {
     /// Normal-estimation radius, metres.
     pub normal_radius_m: f64,
     entries: Vec<Entry>,
-    tree: Option<ImmutableKdTree<f32, VFH_LEN>>,
+    size_weight: f32,
+    tree: Option<ImmutableKdTree<f32, KEY_LEN>>,
 }
+
+/// Length of a search key: the 308 bins and the weighted height.
+pub const KEY_LEN: usize = VFH_LEN + 1;
+
+/// The default weight of the height in the distance: 100 per metre (10 cm count as much
+/// as 10 % of one VFH block).
+pub const SIZE_WEIGHT: f32 = 100.0;
 
 impl std::fmt::Debug for Library {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -194,6 +207,7 @@ impl Library {
         Ok(Library {
             normal_radius_m,
             entries,
+            size_weight: SIZE_WEIGHT,
             tree: None,
         })
     }
@@ -213,10 +227,31 @@ impl Library {
         self.entries.is_empty()
     }
 
+    /// The weight of the height difference in the distance (per metre).
+    pub fn size_weight(&self) -> f32 {
+        self.size_weight
+    }
+
+    /// Sets the weight of the height difference (drops a built tree).
+    pub fn set_size_weight(&mut self, weight: f32) {
+        if weight != self.size_weight {
+            self.size_weight = weight;
+            self.tree = None;
+        }
+    }
+
+    fn key(&self, sig: &Vfh, top_m: f32) -> [f32; KEY_LEN] {
+        let mut k = [0f32; KEY_LEN];
+        k[..VFH_LEN].copy_from_slice(&sig.0);
+        k[VFH_LEN] = self.size_weight * top_m;
+        k
+    }
+
     /// Builds the k-d tree [`Search::KdTree`] needs (once).
     pub fn build_tree(&mut self) -> Result<(), LibraryError> {
         if self.tree.is_none() {
-            let points: Vec<[f32; VFH_LEN]> = self.entries.iter().map(|e| e.signature.0).collect();
+            let points: Vec<[f32; KEY_LEN]> =
+                self.entries.iter().map(|e| self.key(&e.signature, e.top_m)).collect();
             let tree = ImmutableKdTree::new_from_slice(&points)
                 .map_err(|e| LibraryError::Tree(format!("{e:?}")))?;
             self.tree = Some(tree);
@@ -224,14 +259,15 @@ impl Library {
         Ok(())
     }
 
-    /// The `k` nearest entries to `query` by L1 distance, nearest first (ties by index).
-    /// [`Search::KdTree`] falls back to the linear scan when the tree was not built.
-    pub fn nearest(&self, query: &Vfh, k: usize, search: Search) -> Vec<Neighbour> {
+    /// The `k` nearest entries to a cluster of signature `query` and height `top_m`, nearest
+    /// first (ties by index). [`Search::KdTree`] falls back to the linear scan when the
+    /// tree was not built.
+    pub fn nearest(&self, query: &Vfh, top_m: f32, k: usize, search: Search) -> Vec<Neighbour> {
         let k = k.clamp(1, self.entries.len());
         if let (Search::KdTree, Some(tree)) = (search, &self.tree) {
             let k = NonZero::new(k).unwrap_or(NonZero::<usize>::MIN);
             return tree
-                .query(&query.0)
+                .query(&self.key(query, top_m))
                 .nearest_n::<Manhattan<f32>>(k)
                 .execute()
                 .into_iter()
@@ -248,9 +284,11 @@ impl Library {
             } else {
                 f32::INFINITY
             };
-            let Some(distance) = l1_bounded(&query.0, &e.signature.0, bound) else {
+            let size = self.size_weight * (top_m - e.top_m).abs();
+            let Some(bins) = l1_bounded(&query.0, &e.signature.0, bound - size) else {
                 continue;
             };
+            let distance = bins + size;
             let at = best.partition_point(|n| n.distance <= distance);
             best.insert(at, Neighbour { index, distance });
             best.truncate(k);
@@ -268,13 +306,14 @@ impl Library {
         let _ = writeln!(out, "normal_radius_m {}", self.normal_radius_m);
         let _ = writeln!(out, "viewpoint camera");
         let _ = writeln!(out, "entries {}", self.entries.len());
-        let _ = writeln!(out, "# entry\tspecies\tclass\tsource\tview\tbins");
+        let _ = writeln!(out, "# entry\tspecies\tclass\ttop_m\tsource\tview\tbins");
         for e in &self.entries {
             let _ = write!(
                 out,
-                "entry\t{}\t{}\t{}\t{}\t",
+                "entry\t{}\t{}\t{:.3}\t{}\t{}\t",
                 e.species.as_deref().unwrap_or("-"),
                 e.class,
+                e.top_m,
                 e.source,
                 e.view
             );
@@ -312,15 +351,20 @@ impl Library {
                     return Err(err("an entry before the header (format ... entries)".into()));
                 }
                 let cols: Vec<&str> = rest.split('\t').collect();
-                if cols.len() != 5 {
+                if cols.len() != 6 {
                     return Err(err(format!(
-                        "an entry has 5 tab-separated columns after `entry`, found {}",
+                        "an entry has 6 tab-separated columns after `entry`, found {}",
                         cols.len()
                     )));
                 }
                 let mut sig = [0f32; VFH_LEN];
                 let mut k = 0;
-                for word in cols[4].split(' ').filter(|w| !w.is_empty()) {
+                let top_m: f32 = cols[2]
+                    .parse()
+                    .ok()
+                    .filter(|v: &f32| v.is_finite())
+                    .ok_or_else(|| err(format!("top_m `{}` is not a finite number", cols[2])))?;
+                for word in cols[5].split(' ').filter(|w| !w.is_empty()) {
                     if k == VFH_LEN {
                         return Err(err(format!("more than {VFH_LEN} bins")));
                     }
@@ -339,8 +383,9 @@ impl Library {
                 entries.push(Entry {
                     species: (cols[0] != "-").then(|| cols[0].to_string()),
                     class: cols[1].to_string(),
-                    source: cols[2].to_string(),
-                    view: cols[3].to_string(),
+                    top_m,
+                    source: cols[3].to_string(),
+                    view: cols[4].to_string(),
                     signature: Vfh(sig),
                 });
                 continue;
@@ -468,6 +513,7 @@ mod tests {
                 class: if i % 3 == 0 { "wall".into() } else { ANIMAL.into() },
                 source: format!("test {i}"),
                 view: "side".into(),
+                top_m: (i % 7) as f32 * 0.2,
                 signature: sig(i),
             })
             .collect();
@@ -494,15 +540,19 @@ mod tests {
         lib.build_tree().expect("tree");
         for q in 1000..1020 {
             let query = sig(q);
+            let top = (q % 5) as f32 * 0.3;
             let mut brute: Vec<(f32, usize)> = lib
                 .entries()
                 .iter()
                 .enumerate()
-                .map(|(i, e)| (query.l1_distance(&e.signature) as f32, i))
+                .map(|(i, e)| {
+                    let d = query.l1_distance(&e.signature) as f32 + SIZE_WEIGHT * (top - e.top_m).abs();
+                    (d, i)
+                })
                 .collect();
             brute.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let lin = lib.nearest(&query, 5, Search::Linear);
-            let tree = lib.nearest(&query, 5, Search::KdTree);
+            let lin = lib.nearest(&query, top, 5, Search::Linear);
+            let tree = lib.nearest(&query, top, 5, Search::KdTree);
             for k in 0..5 {
                 assert_eq!(lin[k].index, brute[k].1);
                 assert!((lin[k].distance - brute[k].0).abs() < 1e-2);

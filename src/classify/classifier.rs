@@ -1,0 +1,357 @@
+//! Picking the animal among the segmenter's clusters: each cluster's VFH (normals
+//! estimated as the library's were) and height are matched against the library; a
+//! cluster whose nearest entry is an animal within `max_distance` is a candidate, and the
+//! candidate with the most points (the animal nearest the camera, seen most fully) is the
+//! animal, of the species of its nearest entry. Everything else is rejected, and a
+//! cluster taller than `max_top_m` or longer than `max_length_m` without a signature.
+
+use super::library::{Library, LibraryError, Neighbour, Search};
+use super::vfh::{vfh, Vfh, VfhError, VfhParams};
+use crate::cloud::Cloud;
+use crate::normals::{estimate_normals, NormalError, NormalParams};
+use crate::params::{double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params};
+use std::path::Path;
+use thiserror::Error;
+
+/// The library shipped in the repository (`models/vfh_library.txt`), compiled in: what
+/// `library_file: ""` means. Rebuilt by `vfh_library build --sim` (see the README).
+pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
+
+/// Classifier parameters.
+///
+/// | field | default | meaning |
+/// |---|---|---|
+/// | `library_file` | `""` (the shipped library) | the model library |
+/// | `max_distance` | 60 | largest L1 distance to an animal entry that still accepts (a signature's mass is about 400) |
+/// | `k` | 5 | neighbours that vote for the confidence |
+/// | `min_points` | 30 | a smaller cluster is rejected without a signature |
+/// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
+/// | `max_length_m` | 4.0 | a cluster whose horizontal extent is longer is rejected without a signature |
+/// | `size_weight` | 100 | per metre of height difference, added to the L1 distance |
+/// | `viewpoint` | `[0, 0, 1.2]` | the camera in the clusters' frame (the segmenter's ground frame: `[0, 0, camera height]`) |
+/// | `search` | linear | exact search: `linear` or `kdtree` |
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClassifierParams {
+    /// Path of a library file; empty: [`DEFAULT_LIBRARY`].
+    pub library_file: String,
+    /// L1 acceptance threshold.
+    pub max_distance: f64,
+    /// Neighbours for the confidence.
+    pub k: usize,
+    /// Smallest cluster considered.
+    pub min_points: usize,
+    /// Highest cluster top considered, metres.
+    pub max_top_m: f64,
+    /// Longest horizontal extent considered, metres.
+    pub max_length_m: f64,
+    /// Weight of the height difference in the distance, per metre.
+    pub size_weight: f64,
+    /// Camera position in the clusters' frame, metres.
+    pub viewpoint: [f64; 3],
+    /// Which exact search.
+    pub search: Search,
+}
+
+impl Default for ClassifierParams {
+    fn default() -> Self {
+        ClassifierParams {
+            library_file: String::new(),
+            max_distance: 60.0,
+            k: 5,
+            min_points: 30,
+            max_top_m: 2.5,
+            max_length_m: 4.0,
+            size_weight: f64::from(super::library::SIZE_WEIGHT),
+            viewpoint: [0.0, 0.0, 1.2],
+            search: Search::Linear,
+        }
+    }
+}
+
+fn invalid(name: &str, reason: &str, value: impl ToString) -> ParamError {
+    ParamError::Invalid {
+        name: name.into(),
+        reason: reason.into(),
+        value: value.to_string(),
+    }
+}
+
+impl ClassifierParams {
+    /// From the node's parameters, each checked.
+    pub fn from_params(p: &Params) -> Result<ClassifierParams, ParamError> {
+        let max_distance = p.f64("max_distance")?;
+        if !(max_distance.is_finite() && max_distance > 0.0) {
+            return Err(invalid("max_distance", "must be > 0", max_distance));
+        }
+        let k = p.usize("k")?;
+        if k == 0 {
+            return Err(invalid("k", "must be >= 1", 0));
+        }
+        let v = p.f64s("viewpoint")?;
+        let viewpoint: [f64; 3] = match v {
+            [x, y, z] if [x, y, z].iter().all(|c| c.is_finite()) => [*x, *y, *z],
+            _ => return Err(invalid("viewpoint", "must be [x, y, z], finite", format!("{v:?}"))),
+        };
+        let search = p
+            .string("search")?
+            .parse::<Search>()
+            .map_err(|e| invalid("search", &e, p.string("search").unwrap_or_default()))?;
+        let positive = |name: &str| -> Result<f64, ParamError> {
+            let v = p.f64(name)?;
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(invalid(name, "must be > 0", v))
+            }
+        };
+        let size_weight = p.f64("size_weight")?;
+        if !(size_weight.is_finite() && size_weight >= 0.0) {
+            return Err(invalid("size_weight", "must be >= 0", size_weight));
+        }
+        Ok(ClassifierParams {
+            library_file: p.string("library_file")?.to_string(),
+            max_distance,
+            k,
+            min_points: p.usize("min_points")?.max(2),
+            max_top_m: positive("max_top_m")?,
+            max_length_m: positive("max_length_m")?,
+            size_weight,
+            viewpoint,
+            search,
+        })
+    }
+}
+
+/// The classifier's parameters as the node declares them.
+pub fn param_specs() -> Vec<ParamSpec> {
+    let d = ClassifierParams::default();
+    let specs = vec![
+        ParamSpec::new("library_file", ParamValue::String(d.library_file.clone()), "VFH model library file (vfh_library build); empty: the library shipped with the package"),
+        ParamSpec::new("max_distance", ParamValue::Double(d.max_distance), "largest L1 distance between a cluster's VFH and an animal entry that accepts it (a VFH's mass is about 400)"),
+        ParamSpec::new("k", ParamValue::Integer(d.k as i64), "nearest library entries that vote for the confidence"),
+        ParamSpec::new("min_points", ParamValue::Integer(d.min_points as i64), "clusters with fewer points are rejected without a signature"),
+        ParamSpec::new("max_top_m", ParamValue::Double(d.max_top_m), "clusters reaching higher above the ground (m) are rejected without a signature"),
+        ParamSpec::new("max_length_m", ParamValue::Double(d.max_length_m), "clusters longer than this horizontally (m) are rejected without a signature"),
+        ParamSpec::new("size_weight", ParamValue::Double(d.size_weight), "weight of the difference in cluster height (per metre) added to the L1 VFH distance"),
+        ParamSpec::new("viewpoint", ParamValue::DoubleArray(d.viewpoint.to_vec()), "the camera in the clusters' frame, metres (segmenter ground frame: [0, 0, camera height])"),
+        ParamSpec::new("search", ParamValue::String("linear".into()), "exact nearest-neighbour search: linear or kdtree"),
+    ];
+    with_ranges(specs, &RANGES)
+}
+
+/// The limits of the classifier's numeric parameters.
+pub const RANGES: [(&str, ParamRange); 6] = [
+    ("max_distance", double_range(0.001, 1000.0)),
+    ("max_top_m", double_range(0.01, 100.0)),
+    ("max_length_m", double_range(0.01, 100.0)),
+    ("size_weight", double_range(0.0, 10000.0)),
+    ("k", int_range(1, 100)),
+    ("min_points", int_range(2, 1_000_000)),
+];
+
+/// Why a frame could not be classified.
+#[derive(Debug, Error)]
+pub enum ClassifyError {
+    /// The library could not be read.
+    #[error("VFH library {path}: {source}")]
+    Library {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        source: LibraryError,
+    },
+    /// The library file could not be opened.
+    #[error("VFH library {path}: {reason}")]
+    LibraryFile {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        reason: String,
+    },
+    /// The clusters cloud has no `label` field.
+    #[error("the clusters cloud has no uint32 `label` field (the segmenter's output is needed)")]
+    NoLabel,
+    /// Normal estimation failed.
+    #[error("normals: {0}")]
+    Normals(#[from] NormalError),
+    /// The VFH failed.
+    #[error("VFH: {0}")]
+    Vfh(#[from] VfhError),
+}
+
+/// What the classifier decided about one cluster.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    /// The segmenter's label.
+    pub label: u32,
+    /// Points in the cluster.
+    pub points: usize,
+    /// The nearest entry's class (`None`: too small, or no finite normals).
+    pub class: Option<String>,
+    /// The nearest entry's species.
+    pub species: Option<String>,
+    /// L1 distance to the nearest entry.
+    pub distance: f64,
+    /// Share of the `k` nearest entries within `max_distance` that agree with the nearest
+    /// on class and species (0 when the nearest is beyond `max_distance`).
+    pub confidence: f64,
+    /// True for the one accepted cluster of the frame.
+    pub accepted: bool,
+}
+
+/// A loaded classifier.
+#[derive(Debug)]
+pub struct Classifier {
+    /// Its parameters.
+    pub params: ClassifierParams,
+    library: Library,
+}
+
+impl Classifier {
+    /// Loads the library `params` name (and builds its tree for [`Search::KdTree`]).
+    pub fn new(params: ClassifierParams) -> Result<Classifier, ClassifyError> {
+        let (path, text) = if params.library_file.is_empty() {
+            ("(shipped default)".to_string(), DEFAULT_LIBRARY.to_string())
+        } else {
+            let text = std::fs::read_to_string(Path::new(&params.library_file)).map_err(|e| {
+                ClassifyError::LibraryFile {
+                    path: params.library_file.clone(),
+                    reason: e.to_string(),
+                }
+            })?;
+            (params.library_file.clone(), text)
+        };
+        let library = Library::from_text(&text).map_err(|source| ClassifyError::Library { path, source })?;
+        Classifier::with_library(params, library)
+    }
+
+    /// A classifier over a library already loaded.
+    pub fn with_library(params: ClassifierParams, mut library: Library) -> Result<Classifier, ClassifyError> {
+        library.set_size_weight(params.size_weight as f32);
+        if params.search == Search::KdTree {
+            library.build_tree().map_err(|source| ClassifyError::Library {
+                path: "(in memory)".into(),
+                source,
+            })?;
+        }
+        Ok(Classifier { params, library })
+    }
+
+    /// The library.
+    pub fn library(&self) -> &Library {
+        &self.library
+    }
+
+    /// The viewpoint as `f32`.
+    pub fn viewpoint(&self) -> [f32; 3] {
+        self.params.viewpoint.map(|v| v as f32)
+    }
+
+    /// The VFH of a cluster seen from `viewpoint`, normals estimated as the library's.
+    pub fn signature(&self, points: &[[f32; 3]], viewpoint: [f32; 3]) -> Result<Vfh, ClassifyError> {
+        signature(points, self.library.normal_radius_m, viewpoint)
+    }
+
+    /// The nearest entries and the decision for one cluster's signature and height (not
+    /// yet accepted).
+    pub fn judge(&self, sig: &Vfh, top_m: f32) -> (Vec<Neighbour>, Decision) {
+        let near = self.library.nearest(sig, top_m, self.params.k, self.params.search);
+        let entries = self.library.entries();
+        let first = &entries[near[0].index];
+        let within: Vec<&Neighbour> = near
+            .iter()
+            .filter(|n| f64::from(n.distance) <= self.params.max_distance)
+            .collect();
+        let agree = within
+            .iter()
+            .filter(|n| {
+                let e = &entries[n.index];
+                e.class == first.class && e.species == first.species
+            })
+            .count();
+        let decision = Decision {
+            label: 0,
+            points: 0,
+            class: Some(first.class.clone()),
+            species: first.species.clone(),
+            distance: f64::from(near[0].distance),
+            confidence: agree as f64 / self.params.k as f64,
+            accepted: false,
+        };
+        (near, decision)
+    }
+
+    /// Decides every cluster of a segmenter output (`label` field) seen from `viewpoint`;
+    /// at most one is accepted: the nearest to an animal entry within `max_distance`.
+    pub fn classify(&self, clusters: &Cloud, viewpoint: [f32; 3]) -> Result<Vec<Decision>, ClassifyError> {
+        let labels = clusters.field("label").ok_or(ClassifyError::NoLabel)?.to_u32_vec();
+        let mut groups: std::collections::BTreeMap<u32, Vec<[f32; 3]>> = Default::default();
+        for (p, &l) in clusters.points().iter().zip(&labels) {
+            if p.iter().all(|c| c.is_finite()) {
+                groups.entry(l).or_default().push(*p);
+            }
+        }
+        let mut decisions = Vec::with_capacity(groups.len());
+        for (label, points) in groups {
+            let (top_m, length_m) = extent(&points);
+            let mut d = if points.len() < self.params.min_points
+                || f64::from(top_m) > self.params.max_top_m
+                || f64::from(length_m) > self.params.max_length_m
+            {
+                None
+            } else {
+                match self.signature(&points, viewpoint) {
+                    Ok(sig) => Some(self.judge(&sig, top_m).1),
+                    Err(ClassifyError::Vfh(VfhError::TooFewPoints { .. })) => None,
+                    Err(e) => return Err(e),
+                }
+            }
+            .unwrap_or(Decision {
+                label,
+                points: 0,
+                class: None,
+                species: None,
+                distance: f64::INFINITY,
+                confidence: 0.0,
+                accepted: false,
+            });
+            d.label = label;
+            d.points = points.len();
+            decisions.push(d);
+        }
+        let best = decisions
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.class.as_deref() == Some(super::library::ANIMAL) && d.distance <= self.params.max_distance)
+            .max_by_key(|(i, d)| (d.points, std::cmp::Reverse(*i)))
+            .map(|(i, _)| i);
+        if let Some(i) = best {
+            decisions[i].accepted = true;
+        }
+        Ok(decisions)
+    }
+}
+
+/// The highest z of a cluster and the diagonal of its horizontal bounding box, metres.
+pub fn extent(points: &[[f32; 3]]) -> (f32, f32) {
+    let mut lo = [f32::INFINITY; 2];
+    let mut hi = [f32::NEG_INFINITY; 2];
+    let mut top = f32::NEG_INFINITY;
+    for p in points {
+        for a in 0..2 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+        top = top.max(p[2]);
+    }
+    let (dx, dy) = (hi[0] - lo[0], hi[1] - lo[1]);
+    (top, (dx * dx + dy * dy).sqrt())
+}
+
+/// The VFH of `points` (PCL's defaults) seen from `viewpoint`, normals by PCA within
+/// `normal_radius_m` flipped towards the viewpoint.
+pub fn signature(points: &[[f32; 3]], normal_radius_m: f64, viewpoint: [f32; 3]) -> Result<Vfh, ClassifyError> {
+    let normals = estimate_normals(points, &NormalParams { k: 0, radius: normal_radius_m }, viewpoint)?;
+    let n: Vec<[f32; 3]> = normals.iter().map(|n| n.normal).collect();
+    Ok(vfh(points, &n, &VfhParams { viewpoint, ..VfhParams::default() })?)
+}
