@@ -51,7 +51,9 @@ impl Answer for Signature {
 }
 
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/pcl").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/pcl")
+        .join(name)
 }
 
 fn run(name: &str, args: &[&Path], flags: &[&str]) {
@@ -120,7 +122,11 @@ fn simulated_cluster(dir: &Path) -> PathBuf {
         .filter(|(_, l)| **l == animal.label)
         .map(|(p, _)| *p)
         .collect();
-    assert!(points.len() > 500, "a real cluster: {} points", points.len());
+    assert!(
+        points.len() > 500,
+        "a real cluster: {} points",
+        points.len()
+    );
     let path = dir.join("cow_cluster.pcd");
     write_cloud(&path, &Cloud::new(points)).expect("writes");
     path
@@ -149,7 +155,12 @@ fn case(book: &mut Book, dir: &Path, name: &str, input: &Path, normals: Option<f
     });
     let ours: Vfh = match normals {
         Some(r) => signature(cloud.points(), r, [0.0; 3]).expect("our VFH"),
-        None => vfh(cloud.points(), &normal_arrays(&cloud), &VfhParams::default()).expect("VFH"),
+        None => vfh(
+            cloud.points(),
+            &normal_arrays(&cloud),
+            &VfhParams::default(),
+        )
+        .expect("VFH"),
     };
     for (source, theirs) in answers {
         let d = l1(&ours.0, &theirs.0);
@@ -185,10 +196,28 @@ fn case(book: &mut Book, dir: &Path, name: &str, input: &Path, normals: Option<f
 
 fn cases(book: &mut Book) {
     let dir = tempfile::tempdir().expect("temp dir");
-    case(book, dir.path(), "bunny radius 0.03", &data("bunny.pcd"), Some(0.03));
-    case(book, dir.path(), "bun0 own normals", &data("bun0.pcd"), None);
+    case(
+        book,
+        dir.path(),
+        "bunny radius 0.03",
+        &data("bunny.pcd"),
+        Some(0.03),
+    );
+    case(
+        book,
+        dir.path(),
+        "bun0 own normals",
+        &data("bun0.pcd"),
+        None,
+    );
     let cow = simulated_cluster(dir.path());
-    case(book, dir.path(), "simulated cow radius 0.075", &cow, Some(0.075));
+    case(
+        book,
+        dir.path(),
+        "simulated cow radius 0.075",
+        &cow,
+        Some(0.075),
+    );
 }
 
 #[test]

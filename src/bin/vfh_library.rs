@@ -5,23 +5,23 @@
 use anyhow::{bail, Context, Result};
 use livestock_perception::bag::BagReader;
 use livestock_perception::camera::{Species, Trunk};
+use livestock_perception::classify::classifier::extent;
 use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::classify::scenes::{draw, simulate};
-use livestock_perception::classify::classifier::extent;
 use livestock_perception::classify::{
     signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, VfhParams,
 };
 use livestock_perception::cloud::Cloud;
 use livestock_perception::io::read_cloud;
-use livestock_perception::normals::normals_from_fields;
 use livestock_perception::msg::{PointCloud2, RosMessage};
+use livestock_perception::normals::normals_from_fields;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
 
 /// The normal-estimation radius of libraries built here unless `--normal-radius` says.
-const NORMAL_RADIUS_M: f64 = 0.075;
+const NORMAL_RADIUS_M: f64 = 0.05;
 /// First seed of the held-out scenes (`confusion`); the shipped library uses seeds below.
 const HELD_OUT_SEED: u64 = 90_000;
 
@@ -36,7 +36,7 @@ usage:
 
 build     makes a library file (format: livestock_perception/vfh_library version 1, see
           the classify::library docs). --sim: simulated cluttered barn scenes, N per
-          species and trunk family (default 150) from seed S (default 1): every cluster
+          species and trunk family (default 100) from seed S (default 1): every cluster
           labelled by the simulator (animal, wall, gate, stall_bar, person, bale,
           feed_bin, occluded_animal, floor). SPECIES/CLASS=PATH: labelled clusters from
           files: a cloud file (PCD, PLY, text; z up, ground z = 0, as the segmenter's
@@ -49,7 +49,7 @@ build     makes a library file (format: livestock_perception/vfh_library version
 info      format, version, normal radius, entries by class and species.
 signature prints the 308 values of a cloud's VFH (PCL's VFHSignature308, PCL's
           defaults), with the normals in its normal_x/normal_y/normal_z fields as PCL
-          writes them, or estimated first (radius R, default 0.075 m) towards the
+          writes them, or estimated first (radius R, default 0.05 m) towards the
           viewpoint (default 0,0,0, as pcl_normal_estimation).
 confusion runs the classifier on held-out simulated scenes (seeds from 90000 unless
           --seed; never used for the shipped library), N per species and trunk (default
@@ -91,7 +91,9 @@ fn parse(args: &[String], with_value: &[&str], switches: &[&str]) -> Result<Args
             out.flags.insert(a.clone(), v.clone());
         } else if switches.contains(&a.as_str()) {
             out.switches.push(a.clone());
-        } else if a.starts_with("--") || (a.starts_with('-') && a.len() > 1) {
+        } else if a.starts_with("--")
+            || (a.starts_with('-') && a.chars().nth(1).is_some_and(|c| c.is_ascii_alphabetic()))
+        {
             bail!("unknown option {a}\n\n{USAGE}");
         } else {
             out.positional.push(a.clone());
@@ -165,11 +167,19 @@ fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<Vec<Entry>> {
                 let frame = match simulate(&d) {
                     Ok(f) => f,
                     Err(e) => {
-                        eprintln!("scene {} {} {index}: skipped: {e}", species_name(species), trunk.name());
+                        eprintln!(
+                            "scene {} {} {index}: skipped: {e}",
+                            species_name(species),
+                            trunk.name()
+                        );
                         continue;
                     }
                 };
-                let labels = frame.clusters.field("label").context("label field")?.to_u32_vec();
+                let labels = frame
+                    .clusters
+                    .field("label")
+                    .context("label field")?
+                    .to_u32_vec();
                 for t in &frame.truth {
                     if t.purity < 0.8 || t.len < 30 {
                         continue;
@@ -232,7 +242,9 @@ fn file_clusters(path: &Path) -> Result<Vec<Vec<[f32; 3]>>> {
         }
         Ok(out)
     } else {
-        Ok(vec![of(&read_cloud(path).with_context(|| format!("reading {}", path.display()))?)])
+        Ok(vec![of(
+            &read_cloud(path).with_context(|| format!("reading {}", path.display()))?
+        )])
     }
 }
 
@@ -250,14 +262,18 @@ fn build_cmd(args: &[String]) -> Result<()> {
     };
     let mut entries = Vec::new();
     if a.switches.iter().any(|s| s == "--sim") {
-        let scenes: u64 = a.number("--scenes", 150)?;
+        let scenes: u64 = a.number("--scenes", 100)?;
         let seed: u64 = a.number("--seed", 1)?;
         if seed >= HELD_OUT_SEED {
             bail!("--seed {seed}: seeds from {HELD_OUT_SEED} are held out for `confusion`");
         }
         let t0 = Instant::now();
         entries.extend(sim_entries(scenes, seed, radius)?);
-        eprintln!("simulated {} clusters in {:.1} s", entries.len(), t0.elapsed().as_secs_f64());
+        eprintln!(
+            "simulated {} clusters in {:.1} s",
+            entries.len(),
+            t0.elapsed().as_secs_f64()
+        );
     }
     for input in &a.positional {
         let (label, path) = input
@@ -280,7 +296,10 @@ fn build_cmd(args: &[String]) -> Result<()> {
                 class: class.to_string(),
                 top_m: extent(points).0,
                 source: format!("file:{path}#{k}"),
-                view: format!("viewpoint={},{},{}", viewpoint[0], viewpoint[1], viewpoint[2]),
+                view: format!(
+                    "viewpoint={},{},{}",
+                    viewpoint[0], viewpoint[1], viewpoint[2]
+                ),
                 signature: sig,
             });
         }
@@ -298,12 +317,18 @@ fn print_info(lib: &Library, path: &str) {
     let mut counts: BTreeMap<(String, String), usize> = BTreeMap::new();
     for e in lib.entries() {
         *counts
-            .entry((e.class.clone(), e.species.clone().unwrap_or_else(|| "-".into())))
+            .entry((
+                e.class.clone(),
+                e.species.clone().unwrap_or_else(|| "-".into()),
+            ))
             .or_default() += 1;
     }
     println!("library {path}");
     println!("format livestock_perception/vfh_library version 1, 308 bins");
-    println!("normal radius {} m, viewpoint: the camera", lib.normal_radius_m);
+    println!(
+        "normal radius {} m, viewpoint: the camera",
+        lib.normal_radius_m
+    );
     println!("entries {}", lib.len());
     for ((class, species), n) in counts {
         println!("  {class:<16} {species:<7} {n}");
@@ -335,13 +360,24 @@ fn classifier(a: &Args) -> Result<Classifier> {
 }
 
 fn confusion_cmd(args: &[String]) -> Result<()> {
-    let a = parse(args, &["--library", "--scenes", "--seed", "--search", "--max-distance"], &[])?;
+    let a = parse(
+        args,
+        &[
+            "--library",
+            "--scenes",
+            "--seed",
+            "--search",
+            "--max-distance",
+        ],
+        &[],
+    )?;
     let c = classifier(&a)?;
     let scenes: u64 = a.number("--scenes", 100)?;
     let seed: u64 = a.number("--seed", HELD_OUT_SEED)?;
     // true class -> decision -> count
     let mut table: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
-    let (mut frames, mut frames_ok, mut species_ok, mut with_animal) = (0usize, 0usize, 0usize, 0usize);
+    let (mut frames, mut frames_ok, mut species_ok, mut with_animal) =
+        (0usize, 0usize, 0usize, 0usize);
     let mut times = Vec::new();
     let mut failures = Vec::new();
     for species in [Species::Cattle, Species::Sheep] {
@@ -358,7 +394,11 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                 let mut sp_ok = true;
                 for dec in &decisions {
                     let truth = &frame.truth[dec.label as usize];
-                    let class = if truth.purity < 0.5 { "mixed" } else { truth.class };
+                    let class = if truth.purity < 0.5 {
+                        "mixed"
+                    } else {
+                        truth.class
+                    };
                     let is_animal = class == "animal";
                     has_animal |= is_animal;
                     let verdict = if dec.accepted {
@@ -366,11 +406,18 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                     } else {
                         "rejected".to_string()
                     };
-                    *table.entry(class.to_string()).or_default().entry(verdict).or_default() += 1;
+                    *table
+                        .entry(class.to_string())
+                        .or_default()
+                        .entry(verdict)
+                        .or_default() += 1;
                     if dec.accepted != is_animal {
                         ok = false;
                     }
-                    if dec.accepted && is_animal && dec.species.as_deref() != Some(species_name(species)) {
+                    if dec.accepted
+                        && is_animal
+                        && dec.species.as_deref() != Some(species_name(species))
+                    {
                         sp_ok = false;
                     }
                 }
@@ -378,7 +425,11 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                     // the animal was not segmented as one cluster of its own: a failure
                     // of the frame, counted against us
                     ok = false;
-                    *table.entry("animal".into()).or_default().entry("not segmented".into()).or_default() += 1;
+                    *table
+                        .entry("animal".into())
+                        .or_default()
+                        .entry("not segmented".into())
+                        .or_default() += 1;
                 }
                 with_animal += usize::from(has_animal);
                 frames_ok += usize::from(ok);
@@ -437,8 +488,14 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     }
     let pct = |n: usize| 100.0 * n as f64 / frames.max(1) as f64;
     println!("frames {frames} (animal segmented as its own cluster in {with_animal})");
-    println!("animal accepted and every other cluster rejected: {frames_ok} ({:.1} %)", pct(frames_ok));
-    println!("... and species right: {species_ok} ({:.1} %)", pct(species_ok));
+    println!(
+        "animal accepted and every other cluster rejected: {frames_ok} ({:.1} %)",
+        pct(frames_ok)
+    );
+    println!(
+        "... and species right: {species_ok} ({:.1} %)",
+        pct(species_ok)
+    );
     times.sort_by(f64::total_cmp);
     if !times.is_empty() {
         println!(
@@ -516,4 +573,3 @@ fn main() -> ExitCode {
         }
     }
 }
-

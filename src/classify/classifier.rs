@@ -1,15 +1,18 @@
 //! Picking the animal among the segmenter's clusters: each cluster's VFH (normals
 //! estimated as the library's were) and height are matched against the library; a
 //! cluster whose nearest entry is an animal within `max_distance` is a candidate, and the
-//! candidate with the most points (the animal nearest the camera, seen most fully) is the
-//! animal, of the species of its nearest entry. Everything else is rejected, and a
+//! candidate nearest the camera (horizontally: another animal behind it is partly hidden)
+//! is the animal, of the species most common among the animal entries of its `k` nearest
+//! within `max_distance`. Everything else is rejected, and a
 //! cluster taller than `max_top_m` or longer than `max_length_m` without a signature.
 
 use super::library::{Library, LibraryError, Neighbour, Search};
 use super::vfh::{vfh, Vfh, VfhError, VfhParams};
 use crate::cloud::Cloud;
 use crate::normals::{estimate_normals, NormalError, NormalParams};
-use crate::params::{double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params};
+use crate::params::{
+    double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
+};
 use std::path::Path;
 use thiserror::Error;
 
@@ -22,7 +25,7 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | field | default | meaning |
 /// |---|---|---|
 /// | `library_file` | `""` (the shipped library) | the model library |
-/// | `max_distance` | 60 | largest L1 distance to an animal entry that still accepts (a signature's mass is about 400) |
+/// | `max_distance` | 250 | largest distance (L1 of the VFHs plus the weighted height difference) to an animal entry that still accepts; a VFH's mass is about 400 |
 /// | `k` | 5 | neighbours that vote for the confidence |
 /// | `min_points` | 30 | a smaller cluster is rejected without a signature |
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
@@ -56,7 +59,7 @@ impl Default for ClassifierParams {
     fn default() -> Self {
         ClassifierParams {
             library_file: String::new(),
-            max_distance: 60.0,
+            max_distance: 250.0,
             k: 5,
             min_points: 30,
             max_top_m: 2.5,
@@ -90,7 +93,13 @@ impl ClassifierParams {
         let v = p.f64s("viewpoint")?;
         let viewpoint: [f64; 3] = match v {
             [x, y, z] if [x, y, z].iter().all(|c| c.is_finite()) => [*x, *y, *z],
-            _ => return Err(invalid("viewpoint", "must be [x, y, z], finite", format!("{v:?}"))),
+            _ => {
+                return Err(invalid(
+                    "viewpoint",
+                    "must be [x, y, z], finite",
+                    format!("{v:?}"),
+                ))
+            }
         };
         let search = p
             .string("search")?
@@ -195,6 +204,8 @@ pub struct Decision {
     /// Share of the `k` nearest entries within `max_distance` that agree with the nearest
     /// on class and species (0 when the nearest is beyond `max_distance`).
     pub confidence: f64,
+    /// Horizontal distance from the viewpoint to the cluster's centroid, metres.
+    pub range_m: f64,
     /// True for the one accepted cluster of the frame.
     pub accepted: bool,
 }
@@ -221,18 +232,24 @@ impl Classifier {
             })?;
             (params.library_file.clone(), text)
         };
-        let library = Library::from_text(&text).map_err(|source| ClassifyError::Library { path, source })?;
+        let library =
+            Library::from_text(&text).map_err(|source| ClassifyError::Library { path, source })?;
         Classifier::with_library(params, library)
     }
 
     /// A classifier over a library already loaded.
-    pub fn with_library(params: ClassifierParams, mut library: Library) -> Result<Classifier, ClassifyError> {
+    pub fn with_library(
+        params: ClassifierParams,
+        mut library: Library,
+    ) -> Result<Classifier, ClassifyError> {
         library.set_size_weight(params.size_weight as f32);
         if params.search == Search::KdTree {
-            library.build_tree().map_err(|source| ClassifyError::Library {
-                path: "(in memory)".into(),
-                source,
-            })?;
+            library
+                .build_tree()
+                .map_err(|source| ClassifyError::Library {
+                    path: "(in memory)".into(),
+                    source,
+                })?;
         }
         Ok(Classifier { params, library })
     }
@@ -248,14 +265,20 @@ impl Classifier {
     }
 
     /// The VFH of a cluster seen from `viewpoint`, normals estimated as the library's.
-    pub fn signature(&self, points: &[[f32; 3]], viewpoint: [f32; 3]) -> Result<Vfh, ClassifyError> {
+    pub fn signature(
+        &self,
+        points: &[[f32; 3]],
+        viewpoint: [f32; 3],
+    ) -> Result<Vfh, ClassifyError> {
         signature(points, self.library.normal_radius_m, viewpoint)
     }
 
     /// The nearest entries and the decision for one cluster's signature and height (not
     /// yet accepted).
     pub fn judge(&self, sig: &Vfh, top_m: f32) -> (Vec<Neighbour>, Decision) {
-        let near = self.library.nearest(sig, top_m, self.params.k, self.params.search);
+        let near = self
+            .library
+            .nearest(sig, top_m, self.params.k, self.params.search);
         let entries = self.library.entries();
         let first = &entries[near[0].index];
         let within: Vec<&Neighbour> = near
@@ -269,13 +292,32 @@ impl Classifier {
                 e.class == first.class && e.species == first.species
             })
             .count();
+        // The species: the most common among the animal entries within reach (ties: the
+        // nearer's).
+        let mut species = first.species.clone();
+        if first.is_animal() {
+            let mut votes: Vec<(String, usize)> = Vec::new();
+            for n in &within {
+                let e = &entries[n.index];
+                if let (true, Some(s)) = (e.is_animal(), &e.species) {
+                    match votes.iter_mut().find(|(v, _)| v == s) {
+                        Some(v) => v.1 += 1,
+                        None => votes.push((s.clone(), 1)),
+                    }
+                }
+            }
+            if let Some((s, _)) = votes.iter().rev().max_by_key(|(_, n)| *n) {
+                species = Some(s.clone());
+            }
+        }
         let decision = Decision {
             label: 0,
             points: 0,
             class: Some(first.class.clone()),
-            species: first.species.clone(),
+            species,
             distance: f64::from(near[0].distance),
             confidence: agree as f64 / self.params.k as f64,
+            range_m: f64::NAN,
             accepted: false,
         };
         (near, decision)
@@ -283,8 +325,15 @@ impl Classifier {
 
     /// Decides every cluster of a segmenter output (`label` field) seen from `viewpoint`;
     /// at most one is accepted: the nearest to an animal entry within `max_distance`.
-    pub fn classify(&self, clusters: &Cloud, viewpoint: [f32; 3]) -> Result<Vec<Decision>, ClassifyError> {
-        let labels = clusters.field("label").ok_or(ClassifyError::NoLabel)?.to_u32_vec();
+    pub fn classify(
+        &self,
+        clusters: &Cloud,
+        viewpoint: [f32; 3],
+    ) -> Result<Vec<Decision>, ClassifyError> {
+        let labels = clusters
+            .field("label")
+            .ok_or(ClassifyError::NoLabel)?
+            .to_u32_vec();
         let mut groups: std::collections::BTreeMap<u32, Vec<[f32; 3]>> = Default::default();
         for (p, &l) in clusters.points().iter().zip(&labels) {
             if p.iter().all(|c| c.is_finite()) {
@@ -313,23 +362,39 @@ impl Classifier {
                 species: None,
                 distance: f64::INFINITY,
                 confidence: 0.0,
+                range_m: f64::NAN,
                 accepted: false,
             });
             d.label = label;
             d.points = points.len();
+            d.range_m = horizontal_range(&points, viewpoint);
             decisions.push(d);
         }
         let best = decisions
             .iter()
             .enumerate()
-            .filter(|(_, d)| d.class.as_deref() == Some(super::library::ANIMAL) && d.distance <= self.params.max_distance)
-            .max_by_key(|(i, d)| (d.points, std::cmp::Reverse(*i)))
+            .filter(|(_, d)| {
+                d.class.as_deref() == Some(super::library::ANIMAL)
+                    && d.distance <= self.params.max_distance
+            })
+            .min_by(|a, b| a.1.range_m.total_cmp(&b.1.range_m))
             .map(|(i, _)| i);
         if let Some(i) = best {
             decisions[i].accepted = true;
         }
         Ok(decisions)
     }
+}
+
+/// Horizontal (x, y) distance from `viewpoint` to the centroid of `points`.
+fn horizontal_range(points: &[[f32; 3]], viewpoint: [f32; 3]) -> f64 {
+    let n = points.len().max(1) as f64;
+    let (mut x, mut y) = (0.0, 0.0);
+    for p in points {
+        x += f64::from(p[0]);
+        y += f64::from(p[1]);
+    }
+    (x / n - f64::from(viewpoint[0])).hypot(y / n - f64::from(viewpoint[1]))
 }
 
 /// The highest z of a cluster and the diagonal of its horizontal bounding box, metres.
@@ -350,8 +415,26 @@ pub fn extent(points: &[[f32; 3]]) -> (f32, f32) {
 
 /// The VFH of `points` (PCL's defaults) seen from `viewpoint`, normals by PCA within
 /// `normal_radius_m` flipped towards the viewpoint.
-pub fn signature(points: &[[f32; 3]], normal_radius_m: f64, viewpoint: [f32; 3]) -> Result<Vfh, ClassifyError> {
-    let normals = estimate_normals(points, &NormalParams { k: 0, radius: normal_radius_m }, viewpoint)?;
+pub fn signature(
+    points: &[[f32; 3]],
+    normal_radius_m: f64,
+    viewpoint: [f32; 3],
+) -> Result<Vfh, ClassifyError> {
+    let normals = estimate_normals(
+        points,
+        &NormalParams {
+            k: 0,
+            radius: normal_radius_m,
+        },
+        viewpoint,
+    )?;
     let n: Vec<[f32; 3]> = normals.iter().map(|n| n.normal).collect();
-    Ok(vfh(points, &n, &VfhParams { viewpoint, ..VfhParams::default() })?)
+    Ok(vfh(
+        points,
+        &n,
+        &VfhParams {
+            viewpoint,
+            ..VfhParams::default()
+        },
+    )?)
 }

@@ -9,7 +9,7 @@
 //! format livestock_perception/vfh_library
 //! version 1
 //! bins 308
-//! normal_radius_m 0.075
+//! normal_radius_m 0.05
 //! viewpoint camera
 //! entries 2
 //! ```
@@ -250,8 +250,11 @@ impl Library {
     /// Builds the k-d tree [`Search::KdTree`] needs (once).
     pub fn build_tree(&mut self) -> Result<(), LibraryError> {
         if self.tree.is_none() {
-            let points: Vec<[f32; KEY_LEN]> =
-                self.entries.iter().map(|e| self.key(&e.signature, e.top_m)).collect();
+            let points: Vec<[f32; KEY_LEN]> = self
+                .entries
+                .iter()
+                .map(|e| self.key(&e.signature, e.top_m))
+                .collect();
             let tree = ImmutableKdTree::new_from_slice(&points)
                 .map_err(|e| LibraryError::Tree(format!("{e:?}")))?;
             self.tree = Some(tree);
@@ -299,7 +302,10 @@ impl Library {
     /// The library as its file text (see the module docs).
     pub fn to_text(&self) -> String {
         let mut out = String::with_capacity(self.entries.len() * 1200 + 256);
-        let _ = writeln!(out, "# VFH model library: labelled VFHSignature308 signatures");
+        let _ = writeln!(
+            out,
+            "# VFH model library: labelled VFHSignature308 signatures"
+        );
         let _ = writeln!(out, "format {FORMAT}");
         let _ = writeln!(out, "version {VERSION}");
         let _ = writeln!(out, "bins {VFH_LEN}");
@@ -417,7 +423,9 @@ impl Library {
                         .parse()
                         .map_err(|_| err(format!("bins `{value}` is not a number")))?;
                     if b != VFH_LEN {
-                        return Err(err(format!("bins {b}: only {VFH_LEN} (VFHSignature308) is read")));
+                        return Err(err(format!(
+                            "bins {b}: only {VFH_LEN} (VFHSignature308) is read"
+                        )));
                     }
                     bins = Some(b);
                 }
@@ -432,7 +440,9 @@ impl Library {
                 }
                 "viewpoint" => {
                     if value != "camera" {
-                        return Err(err(format!("viewpoint `{value}`: only `camera` is defined")));
+                        return Err(err(format!(
+                            "viewpoint `{value}`: only `camera` is defined"
+                        )));
                     }
                     viewpoint = Some(());
                 }
@@ -455,7 +465,10 @@ impl Library {
         if count != entries.len() {
             return Err(LibraryError::Parse {
                 line: text.lines().count(),
-                problem: format!("the header says {count} entries, the file has {}", entries.len()),
+                problem: format!(
+                    "the header says {count} entries, the file has {}",
+                    entries.len()
+                ),
             });
         }
         Library::new(radius, entries)
@@ -510,7 +523,11 @@ mod tests {
         let entries = (0..n)
             .map(|i| Entry {
                 species: (i % 3 != 0).then(|| if i % 2 == 0 { "cattle" } else { "sheep" }.into()),
-                class: if i % 3 == 0 { "wall".into() } else { ANIMAL.into() },
+                class: if i % 3 == 0 {
+                    "wall".into()
+                } else {
+                    ANIMAL.into()
+                },
                 source: format!("test {i}"),
                 view: "side".into(),
                 top_m: (i % 7) as f32 * 0.2,
@@ -546,7 +563,8 @@ mod tests {
                 .iter()
                 .enumerate()
                 .map(|(i, e)| {
-                    let d = query.l1_distance(&e.signature) as f32 + SIZE_WEIGHT * (top - e.top_m).abs();
+                    let d = query.l1_distance(&e.signature) as f32
+                        + SIZE_WEIGHT * (top - e.top_m).abs();
                     (d, i)
                 })
                 .collect();
@@ -565,17 +583,26 @@ mod tests {
     fn bad_files_name_the_problem() {
         let good = library(2).to_text();
         let cases = [
-            (good.replace("format livestock_perception/vfh_library", "format other"), "format"),
+            (
+                good.replace("format livestock_perception/vfh_library", "format other"),
+                "format",
+            ),
             (good.replace("version 1", "version 9"), "version 9"),
             (good.replace("bins 308", "bins 33"), "bins 33"),
             (good.replace("entries 2", "entries 3"), "3 entries"),
             (good.replacen("\t0 ", "\tx ", 1), "not a number"),
-            (good.replace("normal_radius_m 0.075\n", ""), "normal_radius_m"),
+            (
+                good.replace("normal_radius_m 0.05\n", ""),
+                "normal_radius_m",
+            ),
         ];
         for (text, needle) in cases {
             let e = Library::from_text(&text).expect_err(needle).to_string();
             assert!(e.contains(needle), "`{e}` should mention `{needle}`");
         }
-        assert!(matches!(Library::new(0.1, Vec::new()), Err(LibraryError::Empty)));
+        assert!(matches!(
+            Library::new(0.1, Vec::new()),
+            Err(LibraryError::Empty)
+        ));
     }
 }

@@ -11,6 +11,8 @@ pub mod library;
 pub mod scenes;
 pub mod vfh;
 
-pub use classifier::{signature, Classifier, ClassifierParams, ClassifyError, Decision, DEFAULT_LIBRARY};
+pub use classifier::{
+    signature, Classifier, ClassifierParams, ClassifyError, Decision, DEFAULT_LIBRARY,
+};
 pub use library::{Entry, Library, LibraryError, Neighbour, Search};
 pub use vfh::{pair_features, vfh, Vfh, VfhError, VfhParams, VFH_LEN};

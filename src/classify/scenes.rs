@@ -22,8 +22,8 @@ use crate::accuracy::{case_of, chain, Case};
 use crate::camera::barn::{add_barn_free, add_gate, add_person, add_round_bale};
 use crate::camera::rng::{mix, SplitMix64};
 use crate::camera::{
-    barn::add_styled_animal, CameraModel, Label, Pose, Renderer, Scene, SensorModel, Shape, Species,
-    Trunk, Vec3,
+    barn::add_styled_animal, CameraModel, Label, Pose, Renderer, Scene, SensorModel, Shape,
+    Species, Trunk, Vec3,
 };
 use crate::cloud::Cloud;
 use crate::segment::{clusters_cloud, segment, SegmentParams};
@@ -117,7 +117,13 @@ pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw 
     };
     add_barn_free(&mut scene);
     tag(&scene, &mut classes, "floor");
-    add_styled_animal(&mut scene, species, &case.dims, &case.style, &case.placement);
+    add_styled_animal(
+        &mut scene,
+        species,
+        &case.dims,
+        &case.style,
+        &case.placement,
+    );
     tag(&scene, &mut classes, "animal");
     let dims = &case.dims;
     let size = (dims.withers_height / 1.4).max(0.6);
@@ -132,8 +138,8 @@ pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw 
     let position = centre + Vec3::new(az.cos(), az.sin(), 0.0) * distance_m + Vec3::z() * height;
     let look_yaw = (az + std::f64::consts::PI).to_degrees() + uniform(&mut rng, -6.0, 6.0);
     let aim = 0.5 * dims.withers_height;
-    let pitch_deg =
-        ((height - aim).atan2(distance_m).to_degrees() + uniform(&mut rng, -4.0, 4.0)).clamp(0.0, 28.0);
+    let pitch_deg = ((height - aim).atan2(distance_m).to_degrees() + uniform(&mut rng, -4.0, 4.0))
+        .clamp(0.0, 28.0);
     let pose = Pose::from_yaw_pitch_roll(position, look_yaw, pitch_deg, 0.0);
 
     // Where the animal is, in its own frame: x along it (head at +x), y across.
@@ -154,16 +160,29 @@ pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw 
 
     // Often a wall behind the animal, perpendicular to the barn axis nearest the view.
     if rng.next_f64() < 0.6 {
-        let back = centre + view_dir * (half_w.max(half_l * view_dir.dot(&Vec3::new(heading.cos(), heading.sin(), 0.0)).abs()) + uniform(&mut rng, 1.2, 2.5));
+        let back = centre
+            + view_dir
+                * (half_w.max(
+                    half_l
+                        * view_dir
+                            .dot(&Vec3::new(heading.cos(), heading.sin(), 0.0))
+                            .abs(),
+                ) + uniform(&mut rng, 1.2, 2.5));
         let along_x = view_dir.y.abs() > view_dir.x.abs();
         let half = uniform(&mut rng, 2.0, 4.0);
         let h = uniform(&mut rng, 2.0, 3.0);
         let (min, max) = if along_x {
             let y0 = back.y + 0.1 * view_dir.y.signum();
-            (Vec3::new(back.x - half, y0.min(y0 + 0.2 * view_dir.y.signum()), 0.0), Vec3::new(back.x + half, y0.max(y0 + 0.2 * view_dir.y.signum()), h))
+            (
+                Vec3::new(back.x - half, y0.min(y0 + 0.2 * view_dir.y.signum()), 0.0),
+                Vec3::new(back.x + half, y0.max(y0 + 0.2 * view_dir.y.signum()), h),
+            )
         } else {
             let x0 = back.x;
-            (Vec3::new(x0.min(x0 + 0.2 * view_dir.x.signum()), back.y - half, 0.0), Vec3::new(x0.max(x0 + 0.2 * view_dir.x.signum()), back.y + half, h))
+            (
+                Vec3::new(x0.min(x0 + 0.2 * view_dir.x.signum()), back.y - half, 0.0),
+                Vec3::new(x0.max(x0 + 0.2 * view_dir.x.signum()), back.y + half, h),
+            )
         };
         scene.add(Shape::aabb(min, max), Label::Wall);
         tag(&scene, &mut classes, "wall");
@@ -176,7 +195,9 @@ pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw 
         if kind == "occluded_animal" {
             let other = case_of(species, trunk, mix(seed, 0x0cc1), index);
             let behind = half_w + 0.5 * other.dims.body_width + uniform(&mut rng, 0.5, 1.2);
-            let p = centre + view_dir * behind + across * (dims.body_length * uniform(&mut rng, -0.45, 0.45));
+            let p = centre
+                + view_dir * behind
+                + across * (dims.body_length * uniform(&mut rng, -0.45, 0.45));
             let mut placement = other.placement;
             placement.x = p.x;
             placement.y = p.y;
@@ -203,7 +224,8 @@ pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw 
         for _ in 0..30 {
             let bearing = look_yaw.to_radians() + uniform(&mut rng, -0.45, 0.45);
             let r = uniform(&mut rng, 1.0, distance_m + 2.5);
-            let p = Vec3::new(position.x, position.y, 0.0) + Vec3::new(bearing.cos(), bearing.sin(), 0.0) * r;
+            let p = Vec3::new(position.x, position.y, 0.0)
+                + Vec3::new(bearing.cos(), bearing.sin(), 0.0) * r;
             if r > radius + 0.6 && !touches_animal(p, radius) {
                 spot = Some(p);
                 break;
@@ -216,41 +238,102 @@ pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw 
             "wall" => {
                 let half = uniform(&mut rng, 0.6, 1.2);
                 let h = uniform(&mut rng, 1.2, 2.5);
-                let (hx, hy) = if rng.next_f64() < 0.5 { (half, 0.1) } else { (0.1, half) };
-                scene.add(Shape::aabb(Vec3::new(p.x - hx, p.y - hy, 0.0), Vec3::new(p.x + hx, p.y + hy, h)), Label::Wall);
+                let (hx, hy) = if rng.next_f64() < 0.5 {
+                    (half, 0.1)
+                } else {
+                    (0.1, half)
+                };
+                scene.add(
+                    Shape::aabb(
+                        Vec3::new(p.x - hx, p.y - hy, 0.0),
+                        Vec3::new(p.x + hx, p.y + hy, h),
+                    ),
+                    Label::Wall,
+                );
             }
             "gate" => {
                 let half = uniform(&mut rng, 0.5, 0.8);
-                add_gate(&mut scene, p - dir * half, p + dir * half, uniform(&mut rng, 0.9, 1.4));
+                add_gate(
+                    &mut scene,
+                    p - dir * half,
+                    p + dir * half,
+                    uniform(&mut rng, 0.9, 1.4),
+                );
             }
             "stall_bar" => {
                 let half = uniform(&mut rng, 0.6, 1.0);
                 let (a, b) = (p - dir * half, p + dir * half);
                 let h = uniform(&mut rng, 1.0, 1.4);
                 for q in [a, b] {
-                    scene.add(Shape::Cylinder { a: q, b: q + Vec3::z() * h, radius: 0.05 }, Label::StallBar);
+                    scene.add(
+                        Shape::Cylinder {
+                            a: q,
+                            b: q + Vec3::z() * h,
+                            radius: 0.05,
+                        },
+                        Label::StallBar,
+                    );
                 }
                 for z in [0.45 * h, 0.85 * h] {
-                    scene.add(Shape::Cylinder { a: a + Vec3::z() * z, b: b + Vec3::z() * z, radius: 0.04 }, Label::StallBar);
+                    scene.add(
+                        Shape::Cylinder {
+                            a: a + Vec3::z() * z,
+                            b: b + Vec3::z() * z,
+                            radius: 0.04,
+                        },
+                        Label::StallBar,
+                    );
                 }
             }
             "person" => add_person(&mut scene, p.x, p.y, uniform(&mut rng, 0.9, 1.1)),
             "bale" => {
                 let r = uniform(&mut rng, 0.5, 0.75);
                 if rng.next_f64() < 0.7 {
-                    add_round_bale(&mut scene, p + Vec3::z() * r, dir, r, uniform(&mut rng, 1.0, 1.5));
+                    add_round_bale(
+                        &mut scene,
+                        p + Vec3::z() * r,
+                        dir,
+                        r,
+                        uniform(&mut rng, 1.0, 1.5),
+                    );
                 } else {
-                    add_round_bale(&mut scene, p, Vec3::z(), r, 2.0 * uniform(&mut rng, 0.5, 0.75));
+                    add_round_bale(
+                        &mut scene,
+                        p,
+                        Vec3::z(),
+                        r,
+                        2.0 * uniform(&mut rng, 0.5, 0.75),
+                    );
                 }
             }
             "square_bale" => {
-                let (a, b, c) = (uniform(&mut rng, 0.4, 1.2), uniform(&mut rng, 0.4, 0.6), uniform(&mut rng, 0.35, 1.0));
+                let (a, b, c) = (
+                    uniform(&mut rng, 0.4, 1.2),
+                    uniform(&mut rng, 0.4, 0.6),
+                    uniform(&mut rng, 0.35, 1.0),
+                );
                 let (hx, hy) = if rng.next_f64() < 0.5 { (a, b) } else { (b, a) };
-                scene.add(Shape::aabb(Vec3::new(p.x - 0.5 * hx, p.y - 0.5 * hy, 0.0), Vec3::new(p.x + 0.5 * hx, p.y + 0.5 * hy, c)), Label::Bale);
+                scene.add(
+                    Shape::aabb(
+                        Vec3::new(p.x - 0.5 * hx, p.y - 0.5 * hy, 0.0),
+                        Vec3::new(p.x + 0.5 * hx, p.y + 0.5 * hy, c),
+                    ),
+                    Label::Bale,
+                );
             }
             _ => {
-                let (a, b, c) = (uniform(&mut rng, 0.5, 1.2), uniform(&mut rng, 0.4, 0.7), uniform(&mut rng, 0.4, 0.9));
-                scene.add(Shape::aabb(Vec3::new(p.x - 0.5 * a, p.y - 0.5 * b, 0.0), Vec3::new(p.x + 0.5 * a, p.y + 0.5 * b, c)), Label::FeedBin);
+                let (a, b, c) = (
+                    uniform(&mut rng, 0.5, 1.2),
+                    uniform(&mut rng, 0.4, 0.7),
+                    uniform(&mut rng, 0.4, 0.9),
+                );
+                scene.add(
+                    Shape::aabb(
+                        Vec3::new(p.x - 0.5 * a, p.y - 0.5 * b, 0.0),
+                        Vec3::new(p.x + 0.5 * a, p.y + 0.5 * b, c),
+                    ),
+                    Label::FeedBin,
+                );
             }
         }
         let class = if kind == "square_bale" { "bale" } else { kind };

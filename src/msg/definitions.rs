@@ -237,6 +237,80 @@ pub const MARKER_ARRAY: &str = "\
 Marker[] markers
 ";
 
+/// `geometry_msgs/msg/PoseWithCovariance`.
+pub const POSE_WITH_COVARIANCE: &str = "\
+# This represents a pose in free space with uncertainty.
+
+Pose pose
+
+# Row-major representation of the 6x6 covariance matrix
+# The orientation parameters use a fixed-axis representation.
+# In order, the parameters are:
+# (x, y, z, rotation about X axis, rotation about Y axis, rotation about Z axis)
+float64[36] covariance
+";
+
+/// `vision_msgs/msg/ObjectHypothesis` (vision_msgs 4.1).
+pub const OBJECT_HYPOTHESIS: &str = "\
+# An object hypothesis that contains no pose information.
+
+# The unique ID of the object class.
+string class_id
+
+# The probability or confidence value of the detected object, in [0-1] by convention.
+float64 score
+";
+
+/// `vision_msgs/msg/ObjectHypothesisWithPose` (vision_msgs 4.1).
+pub const OBJECT_HYPOTHESIS_WITH_POSE: &str = "\
+# An object hypothesis that contains pose information.
+
+# The object hypothesis (ID and score).
+ObjectHypothesis hypothesis
+
+# The 6D pose of the object hypothesis (of a fixed reference point on the object);
+# frame information is in parent messages.
+geometry_msgs/PoseWithCovariance pose
+";
+
+/// `vision_msgs/msg/BoundingBox3D` (vision_msgs 4.1).
+pub const BOUNDING_BOX3D: &str = "\
+# A 3D bounding box that can be positioned and rotated about its center (6 DOF).
+# Dimensions of this box are in meters.
+
+# The 3D position and orientation of the bounding box center
+geometry_msgs/Pose center
+
+# The total size of the bounding box, in meters, surrounding the object's center pose.
+geometry_msgs/Vector3 size
+";
+
+/// `vision_msgs/msg/Detection3D` (vision_msgs 4.1).
+pub const DETECTION3D: &str = "\
+# Defines a 3D detection result.
+
+std_msgs/Header header
+
+# Class probabilities; the scores for any ids not listed are assumed to be 0.
+ObjectHypothesisWithPose[] results
+
+# 3D bounding box surrounding the object.
+BoundingBox3D bbox
+
+# ID used for consistency across multiple detection messages. May be empty.
+string id
+";
+
+/// `vision_msgs/msg/Detection3DArray` (vision_msgs 4.1).
+pub const DETECTION3D_ARRAY: &str = "\
+# A list of 3D detections, for a multi-object 3D detector.
+
+std_msgs/Header header
+
+# A list of the detected proposals.
+Detection3D[] detections
+";
+
 /// `livestock_perception/msg/BodySize`, from `msg/BodySize.msg`.
 pub const BODY_SIZE: &str = include_str!("../../msg/BodySize.msg");
 
@@ -259,4 +333,13 @@ pub const ALL: &[(&str, &str)] = &[
     ("visualization_msgs/msg/MeshFile", MESH_FILE),
     ("visualization_msgs/msg/Marker", MARKER),
     ("visualization_msgs/msg/MarkerArray", MARKER_ARRAY),
+    ("geometry_msgs/msg/PoseWithCovariance", POSE_WITH_COVARIANCE),
+    ("vision_msgs/msg/ObjectHypothesis", OBJECT_HYPOTHESIS),
+    (
+        "vision_msgs/msg/ObjectHypothesisWithPose",
+        OBJECT_HYPOTHESIS_WITH_POSE,
+    ),
+    ("vision_msgs/msg/BoundingBox3D", BOUNDING_BOX3D),
+    ("vision_msgs/msg/Detection3D", DETECTION3D),
+    ("vision_msgs/msg/Detection3DArray", DETECTION3D_ARRAY),
 ];

@@ -328,6 +328,15 @@ fn every_mirror_matches_its_definition() {
     check(&MarkerArray {
         markers: vec![marker],
     });
+    let detection = Detection3D {
+        results: vec![ObjectHypothesisWithPose::default()],
+        ..Detection3D::default()
+    };
+    check(&detection);
+    check(&Detection3DArray {
+        detections: vec![detection],
+        ..Detection3DArray::default()
+    });
 }
 
 #[test]

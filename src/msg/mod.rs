@@ -16,6 +16,7 @@ pub mod definitions;
 pub mod marker;
 pub mod point_cloud2;
 pub mod schema;
+pub mod vision;
 pub mod yaml;
 
 #[cfg(test)]
@@ -27,6 +28,10 @@ use thiserror::Error;
 pub use marker::{
     ColorRGBA, CompressedImage, Duration, Marker, MarkerArray, MeshFile, Point, Pose, Quaternion,
     UVCoordinate, Vector3,
+};
+pub use vision::{
+    BoundingBox3D, Covariance, Detection3D, Detection3DArray, ObjectHypothesis,
+    ObjectHypothesisWithPose, PoseWithCovariance,
 };
 
 /// A ROS message type this crate can send, receive and store.

@@ -1,0 +1,280 @@
+//! The classifier node and the library tool at their process boundary: offline runs on
+//! held-out simulated scenes (the animal's cluster passed on, the detection filled), a
+//! frame without an animal, bad parameters, and `vfh_library` on files.
+
+use livestock_perception::bag::BagReader;
+use livestock_perception::camera::{Species, Trunk};
+use livestock_perception::classify::scenes::{draw, simulate, SimFrame};
+use livestock_perception::classify::{Classifier, ClassifierParams, Library};
+use livestock_perception::cloud::Cloud;
+use livestock_perception::io::write_cloud;
+use livestock_perception::msg::Detection3DArray;
+use std::path::Path;
+use std::process::{Command, Output};
+
+const NODE: &str = env!("CARGO_BIN_EXE_vfh_classifier");
+const TOOL: &str = env!("CARGO_BIN_EXE_vfh_library");
+
+fn run(exe: &str, args: &[&str]) -> Output {
+    Command::new(exe)
+        .args(args)
+        .env_remove("ROS_DOMAIN_ID")
+        .output()
+        .expect("binary runs")
+}
+
+fn text(out: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+/// A held-out scene (seed far from the library's).
+fn scene(species: Species, index: u64) -> SimFrame {
+    simulate(&draw(species, Trunk::Loft, 97_000, index)).expect("simulates")
+}
+
+fn viewpoint_arg(f: &SimFrame) -> String {
+    let v = f.viewpoint;
+    format!("viewpoint:=[{}, {}, {}]", v[0], v[1], v[2])
+}
+
+/// Runs the node offline on `clusters`; returns (animal clouds, detections).
+fn classify_offline(
+    dir: &Path,
+    clusters: &Cloud,
+    viewpoint: &str,
+) -> (Vec<Cloud>, Vec<Detection3DArray>) {
+    let input = dir.join("clusters.pcd");
+    let bag = dir.join("animal.mcap");
+    let _ = std::fs::remove_file(&bag);
+    write_cloud(&input, clusters).expect("writes");
+    let out = run(
+        NODE,
+        &[
+            "--input",
+            s(&input),
+            "--output",
+            s(&bag),
+            "--ros-args",
+            "-p",
+            viewpoint,
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let (mut clouds, mut dets) = (Vec::new(), Vec::new());
+    for m in BagReader::open(&bag).expect("bag opens") {
+        let m = m.expect("message");
+        match m.topic() {
+            "/barn/animal/points" => clouds.push(m.decode_cloud().expect("PointCloud2")),
+            "/barn/animal/detections" => {
+                dets.push(m.decode::<Detection3DArray>().expect("detections"))
+            }
+            other => panic!("unexpected topic {other}"),
+        }
+    }
+    (clouds, dets)
+}
+
+#[test]
+fn offline_the_animal_goes_on_with_its_detection() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for (species, index, name) in [(Species::Cattle, 1, "cattle"), (Species::Sheep, 2, "sheep")] {
+        let f = scene(species, index);
+        let animal = f
+            .truth
+            .iter()
+            .find(|t| t.class == "animal")
+            .expect("an animal cluster");
+        let (clouds, dets) = classify_offline(dir.path(), &f.clusters, &viewpoint_arg(&f));
+        assert_eq!(clouds.len(), 1, "{name}: one animal cloud");
+        assert_eq!(
+            clouds[0].len(),
+            animal.len,
+            "{name}: exactly the animal's points"
+        );
+        assert!(
+            clouds[0].field("label").is_none(),
+            "the label field is dropped"
+        );
+        assert_eq!(dets.len(), 1);
+        assert_eq!(dets[0].detections.len(), 1);
+        let d = &dets[0].detections[0];
+        assert_eq!(d.results[0].hypothesis.class_id, name);
+        let score = d.results[0].hypothesis.score;
+        assert!(score > 0.0 && score <= 1.0, "{score}");
+        let top = clouds[0]
+            .points()
+            .iter()
+            .map(|p| p[2])
+            .fold(f32::MIN, f32::max);
+        let box_top = d.bbox.center.position.z + 0.5 * d.bbox.size.z;
+        assert!(
+            (box_top - f64::from(top)).abs() < 1e-4,
+            "the box holds the cloud"
+        );
+    }
+}
+
+#[test]
+fn a_frame_without_an_animal_publishes_an_empty_detections_array() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let f = scene(Species::Cattle, 1);
+    let labels = f.clusters.field("label").expect("label").to_u32_vec();
+    let keep: Vec<usize> = (0..f.clusters.len())
+        .filter(|&i| !f.truth[labels[i] as usize].class.contains("animal"))
+        .collect();
+    assert!(!keep.is_empty(), "the scene has clutter");
+    let clutter = f.clusters.select(&keep);
+    let (clouds, dets) = classify_offline(dir.path(), &clutter, &viewpoint_arg(&f));
+    assert!(clouds.is_empty(), "no animal cloud");
+    assert_eq!(dets.len(), 1);
+    assert!(dets[0].detections.is_empty());
+}
+
+#[test]
+fn held_out_scenes_pick_the_animal() {
+    // A few held-out frames in-process (the full table: `vfh_library confusion`).
+    let c = Classifier::new(ClassifierParams::default()).expect("the shipped library loads");
+    let mut right = 0u64;
+    let n = 8;
+    for i in 0..n {
+        let species = if i % 2 == 0 {
+            Species::Cattle
+        } else {
+            Species::Sheep
+        };
+        let f = simulate(&draw(species, Trunk::Ellipsoids, 98_000, i)).expect("simulates");
+        let d = c.classify(&f.clusters, f.viewpoint).expect("classifies");
+        let ok = d
+            .iter()
+            .all(|d| d.accepted == (f.truth[d.label as usize].class == "animal"))
+            && d.iter().any(|d| {
+                d.accepted
+                    && d.species.as_deref() == Some(if i % 2 == 0 { "cattle" } else { "sheep" })
+            });
+        right += u64::from(ok);
+    }
+    assert!(right >= n - 1, "{right} of {n} frames right");
+}
+
+#[test]
+fn bad_parameters_exit_non_zero_naming_them() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let input = dir.path().join("clusters.pcd");
+    write_cloud(&input, &scene(Species::Sheep, 3).clusters).expect("writes");
+    let bag = dir.path().join("out.mcap");
+    for (name, value) in [
+        ("max_distance", "0.0"),
+        ("k", "0"),
+        ("viewpoint", "[1.0, 2.0]"),
+        ("search", "fast"),
+        ("library_file", "/nonexistent/lib.txt"),
+        ("size_weight", "-1.0"),
+    ] {
+        let out = run(
+            NODE,
+            &[
+                "--input",
+                s(&input),
+                "--output",
+                s(&bag),
+                "--ros-args",
+                "-p",
+                &format!("{name}:={value}"),
+            ],
+        );
+        assert!(!out.status.success(), "{name}:={value} accepted");
+        assert!(text(&out).contains(name), "{name}: {}", text(&out));
+    }
+}
+
+#[test]
+fn the_library_tool_builds_describes_and_prints_signatures() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    // signature: PCL's bun0 carries normals.
+    let bun0 = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/pcl/bun0.pcd");
+    let out = run(TOOL, &["signature", s(&bun0)]);
+    assert!(out.status.success(), "{}", text(&out));
+    let v: Vec<f64> = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .map(|w| w.parse().expect("numbers"))
+        .collect();
+    assert_eq!(v.len(), 308);
+    let mass: f64 = v.iter().sum();
+    assert!((mass - 400.8).abs() < 0.5, "{mass}");
+    // build from labelled files, then info.
+    let f = scene(Species::Cattle, 4);
+    let labels = f.clusters.field("label").expect("label").to_u32_vec();
+    let pick = |class: &str| -> Cloud {
+        let t = f
+            .truth
+            .iter()
+            .find(|t| t.class == class)
+            .expect("the class is in the scene");
+        let idx: Vec<usize> = (0..labels.len())
+            .filter(|&i| labels[i] == t.label)
+            .collect();
+        let c = f.clusters.select(&idx);
+        Cloud::new(c.points().to_vec())
+    };
+    let cow = dir.path().join("cow.pcd");
+    write_cloud(&cow, &pick("animal")).expect("writes");
+    let lib = dir.path().join("lib.txt");
+    let out = run(
+        TOOL,
+        &[
+            "build",
+            "-o",
+            s(&lib),
+            &format!("cattle/animal={}", s(&cow)),
+            &format!("-/bunny={}", s(&bun0)),
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let out = run(TOOL, &["info", s(&lib)]);
+    assert!(out.status.success(), "{}", text(&out));
+    let info = text(&out);
+    assert!(
+        info.contains("entries 2") && info.contains("version 1"),
+        "{info}"
+    );
+    let parsed =
+        Library::from_text(&std::fs::read_to_string(&lib).expect("reads")).expect("parses");
+    assert_eq!(parsed.entries()[0].class, "animal");
+    // Errors name the problem.
+    let out = run(TOOL, &["build", "-o", s(&lib), "cattle/animal"]);
+    assert!(
+        !out.status.success() && text(&out).contains("SPECIES/CLASS=PATH"),
+        "{}",
+        text(&out)
+    );
+    let out = run(
+        TOOL,
+        &["build", "-o", s(&lib), &format!("-/animal={}", s(&cow))],
+    );
+    assert!(
+        !out.status.success() && text(&out).contains("needs a species"),
+        "{}",
+        text(&out)
+    );
+    std::fs::write(&lib, "format livestock_perception/vfh_library\nversion 7\n").expect("writes");
+    let out = run(TOOL, &["info", s(&lib)]);
+    assert!(
+        !out.status.success() && text(&out).contains("version 7"),
+        "{}",
+        text(&out)
+    );
+    let out = run(TOOL, &["signature", "/nonexistent.pcd"]);
+    assert!(
+        !out.status.success() && text(&out).contains("nonexistent"),
+        "{}",
+        text(&out)
+    );
+}
