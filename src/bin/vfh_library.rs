@@ -32,6 +32,7 @@ usage:
   vfh_library info LIB
   vfh_library signature CLOUD [--viewpoint x,y,z] [--normal-radius R]
   vfh_library confusion [--library LIB] [--scenes N] [--seed S] [--search linear|kdtree]
+                        [--max-distance D] [--size-weight W]
   vfh_library bench [--library LIB] [--queries N]
 
 build     makes a library file (format: livestock_perception/vfh_library version 1, see
@@ -356,6 +357,9 @@ fn classifier(a: &Args) -> Result<Classifier> {
     if let Some(d) = a.flags.get("--max-distance") {
         params.max_distance = d.parse().context("--max-distance: not a number")?;
     }
+    if let Some(w) = a.flags.get("--size-weight") {
+        params.size_weight = w.parse().context("--size-weight: not a number")?;
+    }
     Ok(Classifier::new(params)?)
 }
 
@@ -368,6 +372,7 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             "--seed",
             "--search",
             "--max-distance",
+            "--size-weight",
         ],
         &[],
     )?;

@@ -30,7 +30,7 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | `min_points` | 30 | a smaller cluster is rejected without a signature |
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
 /// | `max_length_m` | 4.0 | a cluster whose horizontal extent is longer is rejected without a signature |
-/// | `size_weight` | 100 | per metre of height difference, added to the L1 distance |
+/// | `size_weight` | 400 | per metre of height difference, added to the L1 distance |
 /// | `viewpoint` | `[0, 0, 1.2]` | the camera in the clusters' frame (the segmenter's ground frame: `[0, 0, camera height]`) |
 /// | `search` | linear | exact search: `linear` or `kdtree` |
 #[derive(Clone, Debug, PartialEq)]

@@ -159,9 +159,9 @@ pub struct Library {
 /// Length of a search key: the 308 bins and the weighted height.
 pub const KEY_LEN: usize = VFH_LEN + 1;
 
-/// The default weight of the height in the distance: 100 per metre (10 cm count as much
-/// as 10 % of one VFH block).
-pub const SIZE_WEIGHT: f32 = 100.0;
+/// The default weight of the height in the distance: 400 per metre (10 cm count as much
+/// as 40 % of one VFH block; chosen on the library's own seeds, `vfh_library confusion`).
+pub const SIZE_WEIGHT: f32 = 400.0;
 
 impl std::fmt::Debug for Library {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -592,7 +592,7 @@ mod tests {
             (good.replace("entries 2", "entries 3"), "3 entries"),
             (good.replacen("\t0 ", "\tx ", 1), "not a number"),
             (
-                good.replace("normal_radius_m 0.05\n", ""),
+                good.replace("normal_radius_m 0.075\n", ""),
                 "normal_radius_m",
             ),
         ];
