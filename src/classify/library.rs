@@ -14,7 +14,7 @@
 //! entries 2
 //! ```
 //!
-//! - `bins`: the signature length (`VFHSignature308`: PCL's layout, see [`super::vfh`],
+//! - `bins`: the signature length (`VFHSignature308`: PCL's layout, see [`mod@super::vfh`],
 //!   with PCL's default normalisation);
 //! - `normal_radius_m`: the radius of the normal estimation the signatures were made with
 //!   (PCL `setRadiusSearch`); the classifier estimates normals the same way;
