@@ -9,6 +9,7 @@
 //! - [`params`]: declared, typed stage parameters (what `-p` and `--params-file` set),
 //!   shared by the stages and the node runtime without tying the stages to it;
 //! - [`scan`]: the whole chain in-process on scan files, the ground found.
+//! - [`classify`]: VFH signatures (PCL's) and the model library that picks the animal.
 //! - [`spatial`], [`normals`]: the shared kd-tree and PCA normals (classifier,
 //!   registration, mesher).
 //! - [`track`], [`markers`]: the measurer node's transport-free parts (an animal over
@@ -18,6 +19,7 @@ pub mod accuracy;
 pub mod bag;
 pub mod calibrate;
 pub mod camera;
+pub mod classify;
 pub mod cloud;
 pub mod filter;
 pub mod geometry;
