@@ -25,6 +25,7 @@ pub mod io;
 pub mod launch;
 pub mod markers;
 pub mod measure;
+pub mod mesh;
 pub mod msg;
 pub mod node;
 pub mod normals;

@@ -1,0 +1,409 @@
+//! Greedy projection triangulation with the parameters and neighbourhood rules of PCL's
+//! `GreedyProjectionTriangulation` (Marton, Rusu and Beetz 2009), built as a local
+//! Delaunay triangulation: each point's neighbourhood is projected on its tangent plane
+//! and triangulated there (spade's Delaunay), and the triangles around the point are its
+//! proposal; the proposals are then stitched into one mesh ([`super::stitch`]).
+//!
+//! What PCL's parameters mean here, as in PCL:
+//! - a point's neighbours are its `max_nearest_neighbors` nearest points, of which only
+//!   those within `min(search_radius, mu * d1)` count (`d1` the distance to its nearest
+//!   neighbour), so the mesh adapts to the local density;
+//! - a neighbour whose normal is more than `max_surface_angle` from the point's normal is
+//!   left out (unless `normal_consistency` is false, the normals' sign is ignored, as PCL
+//!   does by default), so sheets meeting at a sharp edge do not connect across it;
+//! - a triangle edge between two neighbours is at most `search_radius`;
+//! - a triangle with an angle below `min_angle` or above `max_angle` is not proposed
+//!   (PCL uses the two angles to steer its front; here they are hard limits on the
+//!   triangle's 3-D angles).
+//!
+//! Where PCL grows one front greedily (the order of the points decides what connects, and
+//! each front leaves holes where it meets another), the proposals here are independent of
+//! the order: a triangle proposed by more of its three corners wins, and the result is
+//! deterministic. Exact duplicate points are merged first (the first one is kept).
+
+use super::stitch::{stitch, Candidate};
+use super::{v3, Mesh, MeshError};
+use crate::camera::shapes::Vec3;
+use crate::spatial::PointTree;
+use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation};
+
+/// PCL's `GreedyProjectionTriangulation` parameters.
+///
+/// | field | default | PCL setter | tuning |
+/// |---|---|---|---|
+/// | `search_radius_m` | 0.05 | `setSearchRadius` (no default in PCL) | longest edge: a few times the point spacing |
+/// | `mu` | 2.5 | `setMu` (no default in PCL; 2.5 in its tutorial) | 2-3; larger bridges gaps in sparse parts |
+/// | `max_nearest_neighbors` | 100 | `setMaximumNearestNeighbors` | caps the work per point |
+/// | `max_surface_angle_rad` | 45° | `setMaximumSurfaceAngle` | smaller keeps sharp edges open |
+/// | `min_angle_rad` | 10° | `setMinimumAngle` | |
+/// | `max_angle_rad` | 120° | `setMaximumAngle` | |
+/// | `normal_consistency` | false | `setNormalConsistency` | true only if the normals are oriented |
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GreedyParams {
+    pub search_radius_m: f64,
+    pub mu: f64,
+    pub max_nearest_neighbors: usize,
+    pub max_surface_angle_rad: f64,
+    pub min_angle_rad: f64,
+    pub max_angle_rad: f64,
+    pub normal_consistency: bool,
+}
+
+impl Default for GreedyParams {
+    fn default() -> Self {
+        GreedyParams {
+            search_radius_m: 0.05,
+            mu: 2.5,
+            max_nearest_neighbors: 100,
+            max_surface_angle_rad: std::f64::consts::FRAC_PI_4,
+            min_angle_rad: std::f64::consts::PI / 18.0,
+            max_angle_rad: 2.0 * std::f64::consts::PI / 3.0,
+            normal_consistency: false,
+        }
+    }
+}
+
+impl GreedyParams {
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self) -> Result<(), MeshError> {
+        let bad = |name, reason, value| {
+            Err(MeshError::BadParameter {
+                name,
+                reason,
+                value,
+            })
+        };
+        if !(self.search_radius_m.is_finite() && self.search_radius_m > 0.0) {
+            return bad(
+                "greedy.search_radius",
+                "must be > 0 m",
+                self.search_radius_m,
+            );
+        }
+        if !(self.mu.is_finite() && self.mu > 0.0) {
+            return bad("greedy.mu", "must be > 0", self.mu);
+        }
+        if self.max_nearest_neighbors < 3 {
+            return bad(
+                "greedy.max_nearest_neighbors",
+                "must be >= 3",
+                self.max_nearest_neighbors as f64,
+            );
+        }
+        let pi = std::f64::consts::PI;
+        if !(self.max_surface_angle_rad > 0.0 && self.max_surface_angle_rad <= pi) {
+            return bad(
+                "greedy.max_surface_angle",
+                "must be in (0, 180] degrees",
+                self.max_surface_angle_rad.to_degrees(),
+            );
+        }
+        if !(self.min_angle_rad >= 0.0 && self.min_angle_rad < pi / 3.0) {
+            return bad(
+                "greedy.min_angle",
+                "must be in [0, 60) degrees",
+                self.min_angle_rad.to_degrees(),
+            );
+        }
+        if !(self.max_angle_rad > pi / 3.0 && self.max_angle_rad < pi) {
+            return bad(
+                "greedy.max_angle",
+                "must be in (60, 180) degrees",
+                self.max_angle_rad.to_degrees(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A neighbour projected on the tangent plane, for spade.
+struct Projected {
+    uv: Point2<f64>,
+}
+
+impl HasPosition for Projected {
+    type Scalar = f64;
+    fn position(&self) -> Point2<f64> {
+        self.uv
+    }
+}
+
+/// The usable points: finite, with a finite non-zero normal, exact duplicates merged.
+/// Returns their input indices and unit normals.
+pub(crate) fn usable_points(
+    points: &[[f32; 3]],
+    normals: Option<&[[f32; 3]]>,
+) -> Result<(Vec<u32>, Vec<Vec3>), MeshError> {
+    if let Some(n) = normals {
+        if n.len() != points.len() {
+            return Err(MeshError::NormalCount {
+                points: points.len(),
+                normals: n.len(),
+            });
+        }
+    }
+    if points.len() > u32::MAX as usize {
+        return Err(MeshError::TooManyPoints {
+            points: points.len(),
+        });
+    }
+    let mut keep: Vec<(u32, Vec3)> = Vec::with_capacity(points.len());
+    for (i, p) in points.iter().enumerate() {
+        if !p.iter().all(|c| c.is_finite()) {
+            continue;
+        }
+        let n = match normals {
+            Some(n) => {
+                let v = v3(n[i]);
+                let len = v.norm();
+                if !(len.is_finite() && len > 1e-12) {
+                    continue;
+                }
+                v / len
+            }
+            None => Vec3::z(),
+        };
+        keep.push((i as u32, n));
+    }
+    // Exact duplicates: sort by bit pattern, keep the first of each run.
+    let key = |i: u32| points[i as usize].map(|c| (c + 0.0).to_bits());
+    let mut order: Vec<usize> = (0..keep.len()).collect();
+    order.sort_by_key(|&k| (key(keep[k].0), keep[k].0));
+    let mut dup = vec![false; keep.len()];
+    for w in order.windows(2) {
+        if key(keep[w[0]].0) == key(keep[w[1]].0) {
+            dup[w[1]] = true;
+        }
+    }
+    let (idx, nrm): (Vec<u32>, Vec<Vec3>) = keep
+        .into_iter()
+        .zip(dup)
+        .filter(|(_, d)| !d)
+        .map(|(k, _)| k)
+        .unzip();
+    if idx.len() < 3 {
+        return Err(MeshError::TooFewPoints {
+            usable: idx.len(),
+            total: points.len(),
+        });
+    }
+    Ok((idx, nrm))
+}
+
+/// The triangle's three angles, radians.
+pub(crate) fn angles(a: &Vec3, b: &Vec3, c: &Vec3) -> [f64; 3] {
+    let ang = |p: &Vec3, q: &Vec3, r: &Vec3| {
+        let (u, v) = (q - p, r - p);
+        let d = u.norm() * v.norm();
+        if d > 0.0 {
+            (u.dot(&v) / d).clamp(-1.0, 1.0).acos()
+        } else {
+            0.0
+        }
+    };
+    [ang(a, b, c), ang(b, c, a), ang(c, a, b)]
+}
+
+/// Triangulates `points` (with one normal each) by greedy projection.
+///
+/// Errors: mismatched normals, bad parameters, fewer than 3 usable points, or no
+/// triangle at all ([`MeshError`]).
+pub fn greedy_projection(
+    points: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    params: &GreedyParams,
+) -> Result<Mesh, MeshError> {
+    params.validate()?;
+    let (index, normal) = usable_points(points, Some(normals))?;
+    let pts: Vec<[f32; 3]> = index.iter().map(|&i| points[i as usize]).collect();
+    let pos: Vec<Vec3> = pts.iter().map(|p| v3(*p)).collect();
+    let tree = PointTree::new(&pts);
+    let r_sq = params.search_radius_m * params.search_radius_m;
+    let mu_sq = params.mu * params.mu;
+    let cos_surface = params.max_surface_angle_rad.cos();
+    let mut candidates: Vec<Candidate> = Vec::with_capacity(pts.len() * 6);
+    let mut local: Vec<u32> = Vec::with_capacity(params.max_nearest_neighbors);
+    for i in 0..pts.len() {
+        let p = &pos[i];
+        let n = &normal[i];
+        let near = tree.nearest_k(&pts[i], 2);
+        let Some(&(_, d1_sq)) = near.iter().find(|(j, _)| *j != i) else {
+            continue;
+        };
+        let thr_sq = r_sq.min(mu_sq * d1_sq as f64);
+        // The radius in f32 rounded up, so no point at the threshold is lost to rounding.
+        let within = tree.within_radius(&pts[i], (thr_sq.sqrt() * (1.0 + 1e-6)) as f32);
+        local.clear();
+        for &(j, d_sq) in within.iter().take(params.max_nearest_neighbors) {
+            if j == i || d_sq as f64 > thr_sq {
+                continue;
+            }
+            let mut c = n.dot(&normal[j]);
+            if !params.normal_consistency {
+                c = c.abs();
+            }
+            if c >= cos_surface {
+                local.push(j as u32);
+            }
+        }
+        if local.len() < 2 {
+            continue;
+        }
+        // Tangent frame: u, v with u x v = n, so counter-clockwise in (u, v) is
+        // counter-clockwise seen from the side n points to.
+        let u = unit_orthogonal(n);
+        let v = n.cross(&u);
+        let mut dt: DelaunayTriangulation<Projected> = DelaunayTriangulation::new();
+        // Vertex handle index -> local point (usize::MAX: the query point itself).
+        let mut owner: Vec<usize> = Vec::with_capacity(local.len() + 1);
+        if dt
+            .insert(Projected {
+                uv: Point2::new(0.0, 0.0),
+            })
+            .is_err()
+        {
+            continue;
+        }
+        owner.push(usize::MAX);
+        for (k, &j) in local.iter().enumerate() {
+            let d = pos[j as usize] - p;
+            let uv = Point2::new(d.dot(&u), d.dot(&v));
+            let before = dt.num_vertices();
+            if let Ok(h) = dt.insert(Projected { uv }) {
+                if h.index() == before {
+                    owner.push(k);
+                }
+            }
+        }
+        let origin = dt.vertices().next().map(|h| h.fix());
+        let Some(origin) = origin else { continue };
+        for e in dt.vertex(origin).out_edges() {
+            let Some(face) = e.face().as_inner() else {
+                continue;
+            };
+            let vs = face.vertices();
+            // Rotate so the query point comes first (spade gives counter-clockwise order).
+            let Some(at) = vs.iter().position(|h| h.fix() == origin) else {
+                continue;
+            };
+            let b = owner[vs[(at + 1) % 3].fix().index()];
+            let c = owner[vs[(at + 2) % 3].fix().index()];
+            if b == usize::MAX || c == usize::MAX {
+                continue;
+            }
+            let (jb, jc) = (local[b] as usize, local[c] as usize);
+            if (pos[jb] - pos[jc]).norm_squared() > r_sq {
+                continue;
+            }
+            let ang = angles(p, &pos[jb], &pos[jc]);
+            let (lo, hi) = ang
+                .iter()
+                .fold((f64::INFINITY, 0.0f64), |(lo, hi), &a| (lo.min(a), hi.max(a)));
+            if lo < params.min_angle_rad || hi > params.max_angle_rad || lo <= 0.0 {
+                continue;
+            }
+            candidates.push(Candidate {
+                tri: [i as u32, jb as u32, jc as u32],
+                min_angle: lo as f32,
+            });
+        }
+    }
+    let triangles = stitch(&pos, &normal, candidates);
+    if triangles.is_empty() {
+        return Err(MeshError::NoTriangles {
+            points: pts.len(),
+            search_radius_m: params.search_radius_m,
+        });
+    }
+    let global: Vec<[u32; 3]> = triangles
+        .iter()
+        .map(|t| t.map(|k| index[k as usize]))
+        .collect();
+    Ok(Mesh::from_indexed(points, &global))
+}
+
+/// A unit vector orthogonal to unit `n` (Eigen's `unitOrthogonal` choice: zero the
+/// component of the smallest coordinate's partner).
+pub(crate) fn unit_orthogonal(n: &Vec3) -> Vec3 {
+    let v = if n.x.abs() > n.z.abs() || n.y.abs() > n.z.abs() {
+        Vec3::new(-n.y, n.x, 0.0)
+    } else {
+        Vec3::new(0.0, -n.z, n.y)
+    };
+    v.normalize()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(nx: usize, ny: usize, h: f32) -> Vec<[f32; 3]> {
+        let mut pts = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let off = if j % 2 == 1 { 0.5 * h } else { 0.0 };
+                pts.push([i as f32 * h + off, j as f32 * h * 0.866, 0.0]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn a_flat_hexagonal_patch_is_one_sheet() {
+        let pts = grid(20, 20, 0.01);
+        let normals = vec![[0.0, 0.0, 1.0]; pts.len()];
+        // Below 120 degrees, so the notches of the zigzag sides (30-30-120) stay open.
+        let params = GreedyParams {
+            max_angle_rad: 110f64.to_radians(),
+            ..GreedyParams::default()
+        };
+        let m = greedy_projection(&pts, &normals, &params).expect("meshes");
+        // A triangular lattice of 20 x 20 points has 2 * 19 * 19 triangles.
+        assert_eq!(m.triangles.len(), 2 * 19 * 19);
+        let q = super::super::quality::check(&m);
+        assert!(q.is_clean(), "{q:?}");
+        assert_eq!(q.boundary_loops, 1);
+        let area = m.area();
+        let exact = 19.0 * 0.01 * 19.0 * 0.01 * 0.866;
+        assert!((area - exact).abs() / exact < 1e-3, "{area} vs {exact}");
+        // Normals up: triangles counter-clockwise seen from above.
+        for t in &m.triangles {
+            let [a, b, c] = m.corners(t);
+            assert!((b - a).cross(&(c - a)).z > 0.0);
+        }
+    }
+
+    #[test]
+    fn bad_input_is_an_error_not_a_panic() {
+        let p = GreedyParams::default();
+        assert!(matches!(
+            greedy_projection(&[], &[], &p),
+            Err(MeshError::TooFewPoints { .. })
+        ));
+        let nan = [[f32::NAN; 3]; 5];
+        assert!(matches!(
+            greedy_projection(&nan, &[[0.0, 0.0, 1.0]; 5], &p),
+            Err(MeshError::TooFewPoints { usable: 0, .. })
+        ));
+        assert!(matches!(
+            greedy_projection(&[[0.0; 3]; 3], &[[0.0, 0.0, 1.0]; 2], &p),
+            Err(MeshError::NormalCount { .. })
+        ));
+        let far = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        assert!(matches!(
+            greedy_projection(&far, &[[0.0, 0.0, 1.0]; 3], &p),
+            Err(MeshError::NoTriangles { .. })
+        ));
+        let bad = GreedyParams {
+            mu: f64::NAN,
+            ..p
+        };
+        assert!(matches!(
+            greedy_projection(&far, &[[0.0, 0.0, 1.0]; 3], &bad),
+            Err(MeshError::BadParameter {
+                name: "greedy.mu",
+                ..
+            })
+        ));
+    }
+}

@@ -1,0 +1,202 @@
+//! Holes: the boundary loops of a mesh, and closing the small ones.
+//!
+//! A boundary edge is an edge of one triangle; on a consistently oriented mesh each is
+//! run in one direction, and following them head to tail gives the loops. A loop that
+//! visits a vertex twice (two holes touching at a corner) is still one loop.
+//!
+//! Closing a loop: the loop is projected on the plane through it that Newell's method
+//! gives (the least-squares normal of a closed polygon) and ear-clipped there: of the
+//! ears (convex corners with no other loop vertex inside) the one whose smallest 3-D
+//! angle is largest is cut first, so the patch avoids slivers. The patch's triangles run
+//! each boundary edge opposite to the triangle already on it, so the orientation stays
+//! consistent; no vertex is added. A loop that visits a vertex twice, whose projection
+//! folds (no ear left), or whose patch would reuse an edge of the mesh is left open.
+
+use super::gp3::angles;
+use super::quality::edge_uses;
+use super::stitch::edge_key;
+use super::{v3, Mesh};
+use crate::camera::shapes::Vec3;
+use std::collections::{BTreeMap, HashSet};
+
+/// The boundary loops of `mesh`, each as its vertices in the order the triangles run
+/// their boundary edges (a chain that does not close, on a badly oriented mesh, is
+/// returned as it is).
+pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
+    let uses = edge_uses(&mesh.triangles);
+    let mut out_edges: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if uses.get(&edge_key(a, b)).is_some_and(|u| u.count == 1) {
+                out_edges.entry(a).or_default().push(b);
+            }
+        }
+    }
+    for v in out_edges.values_mut() {
+        v.sort_unstable();
+    }
+    let mut loops = Vec::new();
+    loop {
+        let Some((&start, _)) = out_edges.iter().find(|(_, v)| !v.is_empty()) else {
+            break;
+        };
+        let mut lp = vec![start];
+        let mut cur = start;
+        while let Some(next) = out_edges.get_mut(&cur).and_then(|v| v.pop()) {
+            if next == start {
+                break;
+            }
+            lp.push(next);
+            cur = next;
+        }
+        loops.push(lp);
+    }
+    loops
+}
+
+/// Closes every boundary loop of at most `max_edges` edges (see the module
+/// documentation); returns how many were closed.
+pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
+    let loops = boundary_loops(mesh);
+    let mut edges: HashSet<u64> = edge_uses(&mesh.triangles).keys().copied().collect();
+    let mut filled = 0;
+    for lp in loops {
+        if lp.len() < 3 || lp.len() > max_edges {
+            continue;
+        }
+        let mut distinct = lp.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        if distinct.len() != lp.len() {
+            continue;
+        }
+        // The patch runs the loop backwards.
+        let poly: Vec<u32> = lp.iter().rev().copied().collect();
+        if let Some(patch) = clip_ears(mesh, &poly, &edges) {
+            for t in &patch {
+                for k in 0..3 {
+                    edges.insert(edge_key(t[k], t[(k + 1) % 3]));
+                }
+            }
+            mesh.triangles.extend(patch);
+            filled += 1;
+        }
+    }
+    filled
+}
+
+/// Ear-clips polygon `poly` (vertex indices, the patch's orientation), or None.
+fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &HashSet<u64>) -> Option<Vec<[u32; 3]>> {
+    let p3: Vec<Vec3> = poly.iter().map(|&i| v3(mesh.vertices[i as usize])).collect();
+    // Newell's normal: the polygon is counter-clockwise around it.
+    let mut n = Vec3::zeros();
+    for k in 0..p3.len() {
+        let (a, b) = (p3[k], p3[(k + 1) % p3.len()]);
+        n += Vec3::new(
+            (a.y - b.y) * (a.z + b.z),
+            (a.z - b.z) * (a.x + b.x),
+            (a.x - b.x) * (a.y + b.y),
+        );
+    }
+    let len = n.norm();
+    if !(len > 0.0 && len.is_finite()) {
+        return None;
+    }
+    let n = n / len;
+    let u = super::gp3::unit_orthogonal(&n);
+    let v = n.cross(&u);
+    let p2: Vec<[f64; 2]> = p3.iter().map(|p| [p.dot(&u), p.dot(&v)]).collect();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut ring: Vec<usize> = (0..poly.len()).collect();
+    let mut out = Vec::with_capacity(poly.len() - 2);
+    let mut used: HashSet<u64> = HashSet::new();
+    while ring.len() > 3 {
+        let m = ring.len();
+        let mut best: Option<(f64, usize)> = None;
+        for k in 0..m {
+            let (a, b, c) = (ring[(k + m - 1) % m], ring[k], ring[(k + 1) % m]);
+            if cross(p2[a], p2[b], p2[c]) <= 0.0 {
+                continue;
+            }
+            let inside = ring.iter().any(|&q| {
+                q != a
+                    && q != b
+                    && q != c
+                    && cross(p2[a], p2[b], p2[q]) >= 0.0
+                    && cross(p2[b], p2[c], p2[q]) >= 0.0
+                    && cross(p2[c], p2[a], p2[q]) >= 0.0
+            });
+            let diagonal = edge_key(poly[a], poly[c]);
+            if inside || edges.contains(&diagonal) || used.contains(&diagonal) {
+                continue;
+            }
+            let quality = angles(&p3[a], &p3[b], &p3[c])
+                .into_iter()
+                .fold(f64::INFINITY, f64::min);
+            if best.is_none_or(|(q, _)| quality > q) {
+                best = Some((quality, k));
+            }
+        }
+        let (_, k) = best?;
+        let (a, b, c) = (ring[(k + m - 1) % m], ring[k], ring[(k + 1) % m]);
+        out.push([poly[a], poly[b], poly[c]]);
+        used.insert(edge_key(poly[a], poly[c]));
+        ring.remove(k);
+    }
+    let (a, b, c) = (ring[0], ring[1], ring[2]);
+    if cross(p2[a], p2[b], p2[c]) <= 0.0 {
+        return None;
+    }
+    out.push([poly[a], poly[b], poly[c]]);
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit cube, outward, as 12 triangles.
+    fn cube() -> Mesh {
+        let mut vertices = Vec::new();
+        for i in 0..8u32 {
+            vertices.push([(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32]);
+        }
+        let quads = [
+            [0, 2, 3, 1], // z = 0, seen from below
+            [4, 5, 7, 6], // z = 1
+            [0, 1, 5, 4], // y = 0
+            [2, 6, 7, 3], // y = 1
+            [0, 4, 6, 2], // x = 0
+            [1, 3, 7, 5], // x = 1
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        Mesh {
+            vertices,
+            triangles,
+            source: (0..8).collect(),
+        }
+    }
+
+    #[test]
+    fn an_open_box_is_closed_outward() {
+        let mut m = cube();
+        assert!((m.signed_volume() - 1.0).abs() < 1e-12);
+        m.triangles.drain(2..4); // the top face
+        let loops = boundary_loops(&m);
+        assert_eq!(loops.len(), 1);
+        assert_eq!(loops[0].len(), 4);
+        assert_eq!(fill_holes(&mut m, 3), 0, "the loop has 4 edges");
+        assert_eq!(fill_holes(&mut m, 4), 1);
+        let q = super::super::quality::check(&m);
+        assert!(q.is_clean(), "{q:?}");
+        assert_eq!(q.boundary_loops, 0);
+        assert!((m.signed_volume() - 1.0).abs() < 1e-12);
+        assert!((m.area() - 6.0).abs() < 1e-12);
+    }
+}

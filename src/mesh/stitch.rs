@@ -1,0 +1,234 @@
+//! Stitching local triangle proposals into one consistent mesh.
+//!
+//! 1. Proposals of the same three points are merged; a triangle proposed by all three of
+//!    its corners ranks first, by two next, then by best smallest angle, then by index.
+//! 2. Triangles proposed by at least two corners are taken in that order; one is refused
+//!    if it would give an edge a third triangle, or fold back over the triangle already on
+//!    one of its edges (the two lie on the same side of the edge).
+//! 3. Triangles proposed by one corner only are then taken, by the same rules, where they
+//!    close a notch: at least two of their edges already lie on the mesh's boundary.
+//! 4. Orientation: a breadth-first walk over shared edges gives each triangle the order
+//!    opposite to its neighbour's on the shared edge; a triangle that cannot agree with
+//!    all its neighbours (a Möbius band) is dropped. Each connected piece is then turned
+//!    to face outward when it is closed (positive enclosed volume), else to the side the
+//!    point normals point to (for most of its area).
+
+use crate::camera::shapes::Vec3;
+use std::collections::HashMap;
+
+/// One local proposal: a triangle counter-clockwise around its proposer's normal.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Candidate {
+    pub tri: [u32; 3],
+    pub min_angle: f32,
+}
+
+/// The key of an undirected edge.
+pub(crate) fn edge_key(a: u32, b: u32) -> u64 {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    (u64::from(lo) << 32) | u64::from(hi)
+}
+
+/// The triangles on an edge (at most two are ever accepted).
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    tris: [u32; 2],
+    count: u8,
+}
+
+struct Builder<'a> {
+    pos: &'a [Vec3],
+    tris: Vec<[u32; 3]>,
+    edges: HashMap<u64, Slot>,
+}
+
+impl Builder<'_> {
+    fn slot(&self, a: u32, b: u32) -> Option<&Slot> {
+        self.edges.get(&edge_key(a, b))
+    }
+
+    /// True when `t` may join: no edge full, no fold over a neighbour; with
+    /// `need_boundary`, at least that many of its edges already have one triangle.
+    fn fits(&self, t: &[u32; 3], need_boundary: usize) -> bool {
+        let mut on_boundary = 0;
+        for k in 0..3 {
+            let (a, b, d) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+            let Some(s) = self.slot(a, b) else { continue };
+            if s.count >= 2 {
+                return false;
+            }
+            on_boundary += 1;
+            let other = &self.tris[s.tris[0] as usize];
+            let Some(&c) = other.iter().find(|&&v| v != a && v != b) else {
+                return false;
+            };
+            if other.contains(&d) {
+                return false; // the same triangle again
+            }
+            let (pa, e) = (self.pos[a as usize], self.pos[b as usize] - self.pos[a as usize]);
+            let e = e / e.norm();
+            let side = |v: u32| {
+                let w = self.pos[v as usize] - pa;
+                w - e * e.dot(&w)
+            };
+            if side(c).dot(&side(d)) >= 0.0 {
+                return false;
+            }
+        }
+        on_boundary >= need_boundary
+    }
+
+    fn add(&mut self, t: [u32; 3]) {
+        let id = self.tris.len() as u32;
+        for k in 0..3 {
+            let s = self.edges.entry(edge_key(t[k], t[(k + 1) % 3])).or_insert(Slot {
+                tris: [u32::MAX; 2],
+                count: 0,
+            });
+            s.tris[s.count as usize] = id;
+            s.count += 1;
+        }
+        self.tris.push(t);
+    }
+}
+
+/// Merges, selects and orients the proposals (see the module documentation).
+pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) -> Vec<[u32; 3]> {
+    let sorted = |t: &[u32; 3]| {
+        let mut s = *t;
+        s.sort_unstable();
+        s
+    };
+    cands.sort_unstable_by_key(|c| sorted(&c.tri));
+    // (votes, best smallest angle, sorted key, oriented triangle)
+    let mut groups: Vec<(u32, f32, [u32; 3], [u32; 3])> = Vec::new();
+    for c in &cands {
+        let key = sorted(&c.tri);
+        match groups.last_mut() {
+            Some(g) if g.2 == key => {
+                g.0 += 1;
+                g.1 = g.1.max(c.min_angle);
+            }
+            _ => groups.push((1, c.min_angle, key, c.tri)),
+        }
+    }
+    groups.sort_unstable_by(|x, y| {
+        y.0.cmp(&x.0)
+            .then(y.1.total_cmp(&x.1))
+            .then(x.2.cmp(&y.2))
+    });
+    let mut b = Builder {
+        pos,
+        tris: Vec::with_capacity(groups.len()),
+        edges: HashMap::with_capacity(groups.len() * 2),
+    };
+    let split = groups.partition_point(|g| g.0 >= 2);
+    for g in &groups[..split] {
+        if b.fits(&g.3, 0) {
+            b.add(g.3);
+        }
+    }
+    let mut rest: Vec<[u32; 3]> = groups[split..].iter().map(|g| g.3).collect();
+    for _ in 0..3 {
+        let before = rest.len();
+        rest.retain(|t| {
+            if b.fits(t, 2) {
+                b.add(*t);
+                false
+            } else {
+                true
+            }
+        });
+        if rest.len() == before {
+            break;
+        }
+    }
+    orient(pos, normals, &b.tris, &b.edges)
+}
+
+/// True when triangle `t` runs the edge `a -> b`.
+fn runs(t: &[u32; 3], a: u32, b: u32) -> bool {
+    (0..3).any(|k| t[k] == a && t[(k + 1) % 3] == b)
+}
+
+fn orient(
+    pos: &[Vec3],
+    normals: &[Vec3],
+    tris: &[[u32; 3]],
+    edges: &HashMap<u64, Slot>,
+) -> Vec<[u32; 3]> {
+    let n = tris.len();
+    let mut out: Vec<[u32; 3]> = tris.to_vec();
+    let mut seen = vec![false; n];
+    let mut dropped = vec![false; n];
+    let mut queue = std::collections::VecDeque::new();
+    let mut result = Vec::with_capacity(n);
+    for start in 0..n {
+        if seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        queue.push_back(start);
+        let mut piece = Vec::new();
+        while let Some(t) = queue.pop_front() {
+            if dropped[t] {
+                continue;
+            }
+            piece.push(t);
+            let tri = out[t];
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                let Some(s) = edges.get(&edge_key(a, b)) else {
+                    continue;
+                };
+                for &u in &s.tris[..s.count as usize] {
+                    let u = u as usize;
+                    if u == t || dropped[u] {
+                        continue;
+                    }
+                    if !seen[u] {
+                        seen[u] = true;
+                        if runs(&out[u], a, b) {
+                            out[u] = [out[u][0], out[u][2], out[u][1]];
+                        }
+                        queue.push_back(u);
+                    } else if runs(&out[u], a, b) {
+                        dropped[u] = true;
+                    }
+                }
+            }
+        }
+        piece.retain(|&t| !dropped[t]);
+        // Closed when every edge of the piece has two live triangles.
+        let closed = piece.iter().all(|&t| {
+            let tri = out[t];
+            (0..3).all(|k| {
+                edges.get(&edge_key(tri[k], tri[(k + 1) % 3])).is_some_and(|s| {
+                    s.count == 2 && s.tris.iter().all(|&u| !dropped[u as usize])
+                })
+            })
+        });
+        let score: f64 = piece
+            .iter()
+            .map(|&t| {
+                let [a, b, c] = out[t].map(|i| pos[i as usize]);
+                let area_n = (b - a).cross(&(c - a));
+                if closed {
+                    a.dot(&b.cross(&c))
+                } else {
+                    let m: Vec3 = out[t].iter().map(|&i| normals[i as usize]).sum();
+                    area_n.dot(&m)
+                }
+            })
+            .sum();
+        for &t in &piece {
+            let tri = out[t];
+            result.push(if score < 0.0 {
+                [tri[0], tri[2], tri[1]]
+            } else {
+                tri
+            });
+        }
+    }
+    result
+}
