@@ -159,7 +159,12 @@ mod tests {
 
     #[test]
     fn normals_choose_the_side() {
-        let pts = [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.01, 0.01, 0.0]];
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [0.01, 0.0, 0.0],
+            [0.0, 0.01, 0.0],
+            [0.01, 0.01, 0.0],
+        ];
         for nz in [1.0f32, -1.0] {
             let m = delaunay_2_5d(&pts, &[[0.0, 0.0, nz]; 4], &Delaunay25Params::default())
                 .expect("meshes");

@@ -296,9 +296,9 @@ pub fn greedy_projection(
                 continue;
             }
             let ang = angles(p, &pos[jb], &pos[jc]);
-            let (lo, hi) = ang
-                .iter()
-                .fold((f64::INFINITY, 0.0f64), |(lo, hi), &a| (lo.min(a), hi.max(a)));
+            let (lo, hi) = ang.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &a| {
+                (lo.min(a), hi.max(a))
+            });
             if lo < params.min_angle_rad || hi > params.max_angle_rad || lo <= 0.0 {
                 continue;
             }
@@ -394,10 +394,7 @@ mod tests {
             greedy_projection(&far, &[[0.0, 0.0, 1.0]; 3], &p),
             Err(MeshError::NoTriangles { .. })
         ));
-        let bad = GreedyParams {
-            mu: f64::NAN,
-            ..p
-        };
+        let bad = GreedyParams { mu: f64::NAN, ..p };
         assert!(matches!(
             greedy_projection(&far, &[[0.0, 0.0, 1.0]; 3], &bad),
             Err(MeshError::BadParameter {

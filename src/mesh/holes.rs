@@ -9,8 +9,9 @@
 //! ears (convex corners with no other loop vertex inside) the one whose smallest 3-D
 //! angle is largest is cut first, so the patch avoids slivers. The patch's triangles run
 //! each boundary edge opposite to the triangle already on it, so the orientation stays
-//! consistent; no vertex is added. A loop that visits a vertex twice, whose projection
-//! folds (no ear left), or whose patch would reuse an edge of the mesh is left open.
+//! consistent; no vertex is added. A loop that visits a vertex twice is split there into
+//! simple loops, each closed on its own; a loop whose projection folds (no ear left), or
+//! whose patch would reuse an edge of the mesh, is left open.
 
 use super::gp3::angles;
 use super::quality::edge_uses;
@@ -61,14 +62,8 @@ pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
     let loops = boundary_loops(mesh);
     let mut edges: HashSet<u64> = edge_uses(&mesh.triangles).keys().copied().collect();
     let mut filled = 0;
-    for lp in loops {
+    for lp in loops.iter().flat_map(|l| simple_loops(l)) {
         if lp.len() < 3 || lp.len() > max_edges {
-            continue;
-        }
-        let mut distinct = lp.clone();
-        distinct.sort_unstable();
-        distinct.dedup();
-        if distinct.len() != lp.len() {
             continue;
         }
         // The patch runs the loop backwards.
@@ -86,9 +81,26 @@ pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
     filled
 }
 
+/// A loop that visits a vertex more than once split there into simple loops.
+fn simple_loops(lp: &[u32]) -> Vec<Vec<u32>> {
+    let mut out = Vec::new();
+    let mut stack: Vec<u32> = Vec::with_capacity(lp.len());
+    for &v in lp {
+        if let Some(at) = stack.iter().position(|&w| w == v) {
+            out.push(stack.split_off(at));
+        }
+        stack.push(v);
+    }
+    out.push(stack);
+    out
+}
+
 /// Ear-clips polygon `poly` (vertex indices, the patch's orientation), or None.
 fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &HashSet<u64>) -> Option<Vec<[u32; 3]>> {
-    let p3: Vec<Vec3> = poly.iter().map(|&i| v3(mesh.vertices[i as usize])).collect();
+    let p3: Vec<Vec3> = poly
+        .iter()
+        .map(|&i| v3(mesh.vertices[i as usize]))
+        .collect();
     // Newell's normal: the polygon is counter-clockwise around it.
     let mut n = Vec3::zeros();
     for k in 0..p3.len() {
@@ -181,6 +193,15 @@ mod tests {
             triangles,
             source: (0..8).collect(),
         }
+    }
+
+    #[test]
+    fn loops_touching_at_a_vertex_are_split() {
+        assert_eq!(
+            simple_loops(&[1, 2, 3, 4, 5, 3, 6]),
+            vec![vec![3, 4, 5], vec![1, 2, 3, 6]]
+        );
+        assert_eq!(simple_loops(&[1, 2, 3]), vec![vec![1, 2, 3]]);
     }
 
     #[test]

@@ -67,10 +67,7 @@ pub enum MeshError {
     /// Nothing could be triangulated (points too far apart for the search radius, or
     /// normals disagreeing beyond the surface angle everywhere).
     #[error("no triangle formed from {points} points: search radius {search_radius_m} m too small for this cloud's spacing, or the normals disagree")]
-    NoTriangles {
-        points: usize,
-        search_radius_m: f64,
-    },
+    NoTriangles { points: usize, search_radius_m: f64 },
     /// Writing a mesh file failed.
     #[error("{path}: {reason}")]
     Io { path: String, reason: String },
@@ -146,6 +143,58 @@ impl Mesh {
             .values()
             .filter(|u| u.count == 1)
             .count()
+    }
+
+    /// Turns every closed connected piece (no boundary edge) that encloses a negative
+    /// volume inside out, so closed pieces face outward; returns how many were turned.
+    pub fn orient_closed_outward(&mut self) -> usize {
+        let n = self.vertices.len();
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn root(parent: &mut [u32], mut v: u32) -> u32 {
+            while parent[v as usize] != v {
+                let up = parent[parent[v as usize] as usize];
+                parent[v as usize] = up;
+                v = up;
+            }
+            v
+        }
+        for t in &self.triangles {
+            let a = root(&mut parent, t[0]);
+            for &v in &t[1..] {
+                let b = root(&mut parent, v);
+                parent[b as usize] = a;
+            }
+        }
+        let piece: Vec<u32> = self
+            .triangles
+            .iter()
+            .map(|t| root(&mut parent, t[0]))
+            .collect();
+        let uses = quality::edge_uses(&self.triangles);
+        let mut open = vec![false; n];
+        let mut volume = vec![0.0f64; n];
+        for (t, &p) in self.triangles.iter().zip(&piece) {
+            let [a, b, c] = self.corners(t);
+            volume[p as usize] += a.dot(&b.cross(&c));
+            for k in 0..3 {
+                if uses
+                    .get(&stitch::edge_key(t[k], t[(k + 1) % 3]))
+                    .is_some_and(|u| u.count == 1)
+                {
+                    open[p as usize] = true;
+                }
+            }
+        }
+        let turn = |p: u32| !open[p as usize] && volume[p as usize] < 0.0;
+        let turned = (0..n as u32)
+            .filter(|&p| parent[p as usize] == p && turn(p))
+            .count();
+        for (t, &p) in self.triangles.iter_mut().zip(&piece) {
+            if turn(p) {
+                t.swap(1, 2);
+            }
+        }
+        turned
     }
 
     /// The three corners of a triangle, in f64.
@@ -373,7 +422,7 @@ pub const RANGES: [(&str, ParamRange); 8] = [
 ];
 
 /// Meshes `points` with their `normals` by `params.method`, then closes the holes of at
-/// most `params.max_hole_edges` edges.
+/// most `params.max_hole_edges` edges (and turns a piece that this closes to face outward).
 pub fn build_mesh(
     points: &[[f32; 3]],
     normals: &[[f32; 3]],
@@ -383,8 +432,8 @@ pub fn build_mesh(
         Method::GreedyProjection => greedy_projection(points, normals, &params.greedy)?,
         Method::Delaunay25 => delaunay_2_5d(points, normals, &params.delaunay)?,
     };
-    if params.max_hole_edges > 0 {
-        fill_holes(&mut mesh, params.max_hole_edges);
+    if params.max_hole_edges > 0 && fill_holes(&mut mesh, params.max_hole_edges) > 0 {
+        mesh.orient_closed_outward();
     }
     Ok(mesh)
 }
@@ -406,12 +455,20 @@ mod tests {
     fn defaults_round_trip_through_params() {
         let p = Params::resolve(&param_specs(), "/barn/mesher", "mesher", &[], &[])
             .expect("defaults resolve");
-        assert_eq!(MeshParams::from_params(&p).expect("valid"), MeshParams::default());
+        assert_eq!(
+            MeshParams::from_params(&p).expect("valid"),
+            MeshParams::default()
+        );
     }
 
     #[test]
     fn from_indexed_keeps_used_points_in_order() {
-        let pts = [[0.0, 0.0, 0.0], [9.0, 9.0, 9.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [9.0, 9.0, 9.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ];
         let m = Mesh::from_indexed(&pts, &[[0, 2, 3]]);
         assert_eq!(m.source, vec![0, 2, 3]);
         assert_eq!(m.triangles, vec![[0, 1, 2]]);

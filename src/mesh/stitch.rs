@@ -65,7 +65,10 @@ impl Builder<'_> {
             if other.contains(&d) {
                 return false; // the same triangle again
             }
-            let (pa, e) = (self.pos[a as usize], self.pos[b as usize] - self.pos[a as usize]);
+            let (pa, e) = (
+                self.pos[a as usize],
+                self.pos[b as usize] - self.pos[a as usize],
+            );
             let e = e / e.norm();
             let side = |v: u32| {
                 let w = self.pos[v as usize] - pa;
@@ -81,10 +84,13 @@ impl Builder<'_> {
     fn add(&mut self, t: [u32; 3]) {
         let id = self.tris.len() as u32;
         for k in 0..3 {
-            let s = self.edges.entry(edge_key(t[k], t[(k + 1) % 3])).or_insert(Slot {
-                tris: [u32::MAX; 2],
-                count: 0,
-            });
+            let s = self
+                .edges
+                .entry(edge_key(t[k], t[(k + 1) % 3]))
+                .or_insert(Slot {
+                    tris: [u32::MAX; 2],
+                    count: 0,
+                });
             s.tris[s.count as usize] = id;
             s.count += 1;
         }
@@ -112,11 +118,7 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
             _ => groups.push((1, c.min_angle, key, c.tri)),
         }
     }
-    groups.sort_unstable_by(|x, y| {
-        y.0.cmp(&x.0)
-            .then(y.1.total_cmp(&x.1))
-            .then(x.2.cmp(&y.2))
-    });
+    groups.sort_unstable_by(|x, y| y.0.cmp(&x.0).then(y.1.total_cmp(&x.1)).then(x.2.cmp(&y.2)));
     let mut b = Builder {
         pos,
         tris: Vec::with_capacity(groups.len()),
@@ -203,9 +205,9 @@ fn orient(
         let closed = piece.iter().all(|&t| {
             let tri = out[t];
             (0..3).all(|k| {
-                edges.get(&edge_key(tri[k], tri[(k + 1) % 3])).is_some_and(|s| {
-                    s.count == 2 && s.tris.iter().all(|&u| !dropped[u as usize])
-                })
+                edges
+                    .get(&edge_key(tri[k], tri[(k + 1) % 3]))
+                    .is_some_and(|s| s.count == 2 && s.tris.iter().all(|&u| !dropped[u as usize]))
             })
         });
         let score: f64 = piece
