@@ -15,22 +15,22 @@
 
 use super::gp3::angles;
 use super::quality::edge_uses;
-use super::stitch::edge_key;
+use super::stitch::{edge_key, EdgeMap};
 use super::{v3, Mesh};
 use crate::camera::shapes::Vec3;
-use std::collections::{BTreeMap, HashSet};
+use std::collections::HashSet;
 
 /// The boundary loops of `mesh`, each as its vertices in the order the triangles run
 /// their boundary edges (a chain that does not close, on a badly oriented mesh, is
 /// returned as it is).
 pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
     let uses = edge_uses(&mesh.triangles);
-    let mut out_edges: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    let mut out_edges: EdgeMap<Vec<u32>> = EdgeMap::default();
     for t in &mesh.triangles {
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);
             if uses.get(&edge_key(a, b)).is_some_and(|u| u.count == 1) {
-                out_edges.entry(a).or_default().push(b);
+                out_edges.entry(u64::from(a)).or_default().push(b);
             }
         }
     }
@@ -38,20 +38,22 @@ pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
         v.sort_unstable();
     }
     let mut loops = Vec::new();
-    loop {
-        let Some((&start, _)) = out_edges.iter().find(|(_, v)| !v.is_empty()) else {
-            break;
-        };
-        let mut lp = vec![start];
-        let mut cur = start;
-        while let Some(next) = out_edges.get_mut(&cur).and_then(|v| v.pop()) {
-            if next == start {
-                break;
+    let mut starts: Vec<u64> = out_edges.keys().copied().collect();
+    starts.sort_unstable();
+    for start in starts {
+        while out_edges.get(&start).is_some_and(|v| !v.is_empty()) {
+            let start = start as u32;
+            let mut lp = vec![start];
+            let mut cur = start;
+            while let Some(next) = out_edges.get_mut(&u64::from(cur)).and_then(|v| v.pop()) {
+                if next == start {
+                    break;
+                }
+                lp.push(next);
+                cur = next;
             }
-            lp.push(next);
-            cur = next;
+            loops.push(lp);
         }
-        loops.push(lp);
     }
     loops
 }

@@ -33,6 +33,7 @@ pub mod gp3;
 pub mod holes;
 pub mod quality;
 mod stitch;
+pub mod vtk;
 
 use crate::camera::mesh::{self as filemesh, MeshFile};
 use crate::camera::shapes::Vec3;

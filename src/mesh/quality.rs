@@ -4,10 +4,9 @@
 //! larger of the two directed largest nearest-neighbour distances between two point sets,
 //! the mesh's surface sampled at its vertices, edge midpoints and triangle centroids).
 
-use super::stitch::edge_key;
+use super::stitch::{edge_key, EdgeMap};
 use super::Mesh;
 use crate::spatial::PointTree;
-use std::collections::HashMap;
 
 /// How an undirected edge is used: by how many triangles, and in which direction.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -19,8 +18,11 @@ pub struct EdgeUse {
 }
 
 /// Every edge of `triangles` with its use.
-pub fn edge_uses(triangles: &[[u32; 3]]) -> HashMap<u64, EdgeUse> {
-    let mut m: HashMap<u64, EdgeUse> = HashMap::with_capacity(triangles.len() * 2);
+pub fn edge_uses(
+    triangles: &[[u32; 3]],
+) -> std::collections::HashMap<u64, EdgeUse, impl std::hash::BuildHasher> {
+    let mut m: EdgeMap<EdgeUse> =
+        EdgeMap::with_capacity_and_hasher(triangles.len() * 2, Default::default());
     for t in triangles {
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);

@@ -15,6 +15,32 @@
 
 use crate::camera::shapes::Vec3;
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A hasher for edge keys (already well mixed by [`edge_key`]'s packing): one
+/// multiply-rotate per key, several times faster than std's SipHash here.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct EdgeHasher(u64);
+
+impl Hasher for EdgeHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_u32(&mut self, v: u32) {
+        self.write_u64(u64::from(v));
+    }
+}
+
+/// A map keyed by [`edge_key`] (or by vertex index).
+pub(crate) type EdgeMap<V> = HashMap<u64, V, BuildHasherDefault<EdgeHasher>>;
 
 /// One local proposal: a triangle counter-clockwise around its proposer's normal.
 #[derive(Debug, Clone, Copy)]
@@ -39,7 +65,7 @@ struct Slot {
 struct Builder<'a> {
     pos: &'a [Vec3],
     tris: Vec<[u32; 3]>,
-    edges: HashMap<u64, Slot>,
+    edges: EdgeMap<Slot>,
 }
 
 impl Builder<'_> {
@@ -122,7 +148,7 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
     let mut b = Builder {
         pos,
         tris: Vec::with_capacity(groups.len()),
-        edges: HashMap::with_capacity(groups.len() * 2),
+        edges: EdgeMap::with_capacity_and_hasher(groups.len() * 2, Default::default()),
     };
     let split = groups.partition_point(|g| g.0 >= 2);
     for g in &groups[..split] {
@@ -157,7 +183,7 @@ fn orient(
     pos: &[Vec3],
     normals: &[Vec3],
     tris: &[[u32; 3]],
-    edges: &HashMap<u64, Slot>,
+    edges: &EdgeMap<Slot>,
 ) -> Vec<[u32; 3]> {
     let n = tris.len();
     let mut out: Vec<[u32; 3]> = tris.to_vec();
