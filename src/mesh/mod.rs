@@ -32,6 +32,7 @@ pub mod delaunay25;
 pub mod gp3;
 pub mod holes;
 pub mod quality;
+pub mod ros;
 mod stitch;
 pub mod vtk;
 

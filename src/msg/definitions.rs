@@ -237,6 +237,24 @@ pub const MARKER_ARRAY: &str = "\
 Marker[] markers
 ";
 
+/// `shape_msgs/msg/MeshTriangle`.
+pub const MESH_TRIANGLE: &str = "\
+# Definition of a triangle's vertices.
+
+uint32[3] vertex_indices
+";
+
+/// `shape_msgs/msg/Mesh`.
+pub const SHAPE_MESH: &str = "\
+# Definition of a mesh.
+
+# List of triangles; the index values refer to positions in vertices[].
+MeshTriangle[] triangles
+
+# The actual vertices that make up the mesh.
+geometry_msgs/Point[] vertices
+";
+
 /// `livestock_perception/msg/BodySize`, from `msg/BodySize.msg`.
 pub const BODY_SIZE: &str = include_str!("../../msg/BodySize.msg");
 
@@ -259,4 +277,6 @@ pub const ALL: &[(&str, &str)] = &[
     ("visualization_msgs/msg/MeshFile", MESH_FILE),
     ("visualization_msgs/msg/Marker", MARKER),
     ("visualization_msgs/msg/MarkerArray", MARKER_ARRAY),
+    ("shape_msgs/msg/MeshTriangle", MESH_TRIANGLE),
+    ("shape_msgs/msg/Mesh", SHAPE_MESH),
 ];

@@ -328,6 +328,10 @@ fn every_mirror_matches_its_definition() {
     check(&MarkerArray {
         markers: vec![marker],
     });
+    check(&shape::Mesh {
+        triangles: vec![shape::MeshTriangle::default()],
+        vertices: vec![Point::default()],
+    });
 }
 
 #[test]

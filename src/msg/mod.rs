@@ -16,6 +16,7 @@ pub mod definitions;
 pub mod marker;
 pub mod point_cloud2;
 pub mod schema;
+pub mod shape;
 pub mod yaml;
 
 #[cfg(test)]
