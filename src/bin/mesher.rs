@@ -11,6 +11,7 @@
 //! logged once as a warning and produces nothing. See `livestock_perception::mesh` for
 //! the methods and the parameters.
 
+use livestock_perception::bag::{Durability, History, Qos, Reliability};
 use livestock_perception::cloud::Cloud;
 use livestock_perception::io::read_cloud;
 use livestock_perception::mesh::ros::{mesh_cloud, mesh_marker, shape_mesh};
@@ -19,6 +20,15 @@ use livestock_perception::msg::{shape, Marker, PointCloud2, RosMessage};
 use livestock_perception::node::{self, qos, Mode, NodeInfo, Outbox, Port, Processor, Setup};
 use std::path::Path;
 use std::process::ExitCode;
+
+/// The meshes: reliable and transient local (a late RViz or recorder gets the latest mesh,
+/// as it gets the latest measurement), keep last 1 (a mesh is large).
+const MESH_OUT: Qos = Qos {
+    history: History::KeepLast,
+    depth: 1,
+    reliability: Reliability::Reliable,
+    durability: Durability::TransientLocal,
+};
 
 struct Mesher {
     params: MeshParams,
@@ -55,14 +65,14 @@ fn info() -> NodeInfo {
                 key: "mesh",
                 topic: "animal/mesh",
                 type_name: Marker::TYPE_NAME,
-                qos: qos::CLOUD_OUT,
+                qos: MESH_OUT,
                 description: "the mesh as a TRIANGLE_LIST marker (RViz, Foxglove), input frame",
             },
             Port {
                 key: "mesh_raw",
                 topic: "animal/mesh_raw",
                 type_name: shape::Mesh::TYPE_NAME,
-                qos: qos::CLOUD_OUT,
+                qos: MESH_OUT,
                 description: "the mesh as shape_msgs/Mesh (vertices, triangles), input frame",
             },
         ],

@@ -2,8 +2,8 @@
 //! recorder, the player and `topic echo` handle.
 
 use super::{
-    from_cdr, to_cdr, yaml, BodySize, CdrError, MarkerArray, ModelCoefficients, PointCloud2,
-    RosMessage,
+    from_cdr, shape, to_cdr, yaml, BodySize, CdrError, Marker, MarkerArray, ModelCoefficients,
+    PointCloud2, RosMessage,
 };
 
 /// One decoded message of a known type.
@@ -13,6 +13,8 @@ pub enum AnyMessage {
     BodySize(BodySize),
     ModelCoefficients(ModelCoefficients),
     MarkerArray(MarkerArray),
+    Marker(Marker),
+    ShapeMesh(shape::Mesh),
 }
 
 /// The type names [`AnyMessage`] can hold.
@@ -21,6 +23,8 @@ pub const KNOWN_TYPES: &[&str] = &[
     BodySize::TYPE_NAME,
     ModelCoefficients::TYPE_NAME,
     MarkerArray::TYPE_NAME,
+    Marker::TYPE_NAME,
+    shape::Mesh::TYPE_NAME,
 ];
 
 /// `pkg/Type` or `pkg/msg/Type` as `pkg/msg/Type`.
@@ -41,6 +45,8 @@ impl AnyMessage {
             BodySize::TYPE_NAME => from_cdr(payload).map(AnyMessage::BodySize),
             ModelCoefficients::TYPE_NAME => from_cdr(payload).map(AnyMessage::ModelCoefficients),
             MarkerArray::TYPE_NAME => from_cdr(payload).map(AnyMessage::MarkerArray),
+            Marker::TYPE_NAME => from_cdr(payload).map(AnyMessage::Marker),
+            shape::Mesh::TYPE_NAME => from_cdr(payload).map(AnyMessage::ShapeMesh),
             _ => return None,
         })
     }
@@ -51,6 +57,8 @@ impl AnyMessage {
             AnyMessage::BodySize(_) => BodySize::TYPE_NAME,
             AnyMessage::ModelCoefficients(_) => ModelCoefficients::TYPE_NAME,
             AnyMessage::MarkerArray(_) => MarkerArray::TYPE_NAME,
+            AnyMessage::Marker(_) => Marker::TYPE_NAME,
+            AnyMessage::ShapeMesh(_) => shape::Mesh::TYPE_NAME,
         }
     }
 
@@ -60,6 +68,8 @@ impl AnyMessage {
             AnyMessage::BodySize(m) => to_cdr(m),
             AnyMessage::ModelCoefficients(m) => to_cdr(m),
             AnyMessage::MarkerArray(m) => to_cdr(m),
+            AnyMessage::Marker(m) => to_cdr(m),
+            AnyMessage::ShapeMesh(m) => to_cdr(m),
         }
     }
 
@@ -70,6 +80,8 @@ impl AnyMessage {
             AnyMessage::BodySize(m) => yaml::body_size(m),
             AnyMessage::ModelCoefficients(m) => yaml::model_coefficients(m),
             AnyMessage::MarkerArray(m) => yaml::marker_array(m),
+            AnyMessage::Marker(m) => yaml::marker(m),
+            AnyMessage::ShapeMesh(m) => yaml::shape_mesh_summary(m),
         }
     }
 
@@ -86,6 +98,9 @@ impl AnyMessage {
                 .map(|k| k.header.stamp.to_ns())
                 .max()
                 .unwrap_or(0),
+            AnyMessage::Marker(m) => m.header.stamp.to_ns(),
+            // A shape_msgs/Mesh has no header.
+            AnyMessage::ShapeMesh(_) => 0,
         }
     }
 }
@@ -105,6 +120,13 @@ mod tests {
             }),
             AnyMessage::MarkerArray(MarkerArray {
                 markers: vec![super::super::Marker::default()],
+            }),
+            AnyMessage::Marker(Marker::default()),
+            AnyMessage::ShapeMesh(shape::Mesh {
+                triangles: vec![shape::MeshTriangle {
+                    vertex_indices: [0, 1, 2],
+                }],
+                vertices: vec![super::super::Point::default(); 3],
             }),
         ];
         for m in msgs {

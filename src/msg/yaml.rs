@@ -269,6 +269,24 @@ pub fn marker_array(m: &MarkerArray) -> String {
     out
 }
 
+/// One Marker as `ros2 topic echo` prints it.
+pub fn marker(m: &Marker) -> String {
+    let mut out = String::new();
+    if let Y::M(fields) = y_marker(m) {
+        write_map(&mut out, &fields, 0);
+    }
+    out
+}
+
+/// A shape_msgs/Mesh's size, without its vertices and triangles.
+pub fn shape_mesh_summary(m: &super::shape::Mesh) -> String {
+    format!(
+        "triangles: '<{} triangles>'\nvertices: '<{} vertices>'\n",
+        m.triangles.len(),
+        m.vertices.len()
+    )
+}
+
 /// The layout of a PointCloud2 and how many points it holds, without the data bytes.
 pub fn point_cloud2_summary(m: &PointCloud2) -> String {
     let mut out = String::new();

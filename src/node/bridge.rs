@@ -11,7 +11,7 @@ use super::log::Logger;
 use super::{qos, Shutdown};
 use crate::bag::{bag_info, BagReader, BagWriteOptions, BagWriter, Qos, TopicHandle};
 use crate::msg::any::{canonical, is_known, AnyMessage};
-use crate::msg::{BodySize, MarkerArray, ModelCoefficients, PointCloud2, RosMessage};
+use crate::msg::{shape, BodySize, Marker, MarkerArray, ModelCoefficients, PointCloud2, RosMessage};
 use anyhow::{anyhow, bail, Result};
 use ros2_client::Subscription;
 use std::collections::BTreeMap;
@@ -153,6 +153,8 @@ pub enum AnySubscription {
     BodySize(Subscription<BodySize>),
     ModelCoefficients(Subscription<ModelCoefficients>),
     MarkerArray(Subscription<MarkerArray>),
+    Marker(Subscription<Marker>),
+    ShapeMesh(Subscription<shape::Mesh>),
 }
 
 impl AnySubscription {
@@ -178,6 +180,12 @@ impl AnySubscription {
             MarkerArray::TYPE_NAME => {
                 AnySubscription::MarkerArray(dds.subscription(topic, MarkerArray::TYPE_NAME, q)?)
             }
+            Marker::TYPE_NAME => {
+                AnySubscription::Marker(dds.subscription(topic, Marker::TYPE_NAME, q)?)
+            }
+            shape::Mesh::TYPE_NAME => {
+                AnySubscription::ShapeMesh(dds.subscription(topic, shape::Mesh::TYPE_NAME, q)?)
+            }
             other => bail!("cannot subscribe to {topic}: type {other} is not one this tool knows"),
         })
     }
@@ -201,6 +209,11 @@ impl AnySubscription {
                 .take()
                 .map_err(e)?
                 .map(|(m, _)| AnyMessage::MarkerArray(m)),
+            AnySubscription::Marker(s) => s.take().map_err(e)?.map(|(m, _)| AnyMessage::Marker(m)),
+            AnySubscription::ShapeMesh(s) => s
+                .take()
+                .map_err(e)?
+                .map(|(m, _)| AnyMessage::ShapeMesh(m)),
         })
     }
 
@@ -210,6 +223,8 @@ impl AnySubscription {
             AnySubscription::BodySize(s) => Waiter::new(s),
             AnySubscription::ModelCoefficients(s) => Waiter::new(s),
             AnySubscription::MarkerArray(s) => Waiter::new(s),
+            AnySubscription::Marker(s) => Waiter::new(s),
+            AnySubscription::ShapeMesh(s) => Waiter::new(s),
         }
     }
 }

@@ -20,7 +20,7 @@ use std::process::Command;
 /// The one command that re-records every file in `tests/data/pcl_reference/` (it needs
 /// PCL's tools: `apt-get install -y --no-install-recommends pcl-tools`).
 pub const RECORD_COMMAND: &str =
-    "cargo test --release --test filter_pcl --test segment_pcl -- --ignored";
+    "cargo test --release --test filter_pcl --test segment_pcl --test mesh_pcl -- --ignored";
 
 /// The path of `name` on `PATH`, if it is there.
 pub fn tool(name: &str) -> Option<PathBuf> {
