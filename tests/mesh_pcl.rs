@@ -83,7 +83,11 @@ fn pcl_hausdorff(a: &Path, b: &Path) -> f64 {
     text.split("Hausdorff Distance: ")
         .nth(1)
         .and_then(|s| s.split_whitespace().next())
-        .and_then(|s| s.trim_end_matches(|c: char| !c.is_ascii_digit()).parse().ok())
+        .and_then(|s| {
+            s.trim_end_matches(|c: char| !c.is_ascii_digit())
+                .parse()
+                .ok()
+        })
         .unwrap_or_else(|| panic!("no distance in: {text}"))
 }
 
@@ -188,7 +192,12 @@ fn cases(book: &mut Book) {
         "pcl/table_scene_lms400_downsampled.pcd",
         [0.0; 3],
     );
-    case(book, "bunny_bun000", "stanford_bunny/bun000.pcd", [0.0, 0.0, 1.0]);
+    case(
+        book,
+        "bunny_bun000",
+        "stanford_bunny/bun000.pcd",
+        [0.0, 0.0, 1.0],
+    );
 }
 
 #[test]

@@ -52,7 +52,11 @@ fn sphere() -> Cloud {
             let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
             let s = (1.0 - z * z).sqrt();
             let a = golden * i as f64;
-            [(0.3 * s * a.cos()) as f32, (0.3 * s * a.sin()) as f32, (0.3 * z) as f32]
+            [
+                (0.3 * s * a.cos()) as f32,
+                (0.3 * s * a.sin()) as f32,
+                (0.3 * z) as f32,
+            ]
         })
         .collect();
     Cloud::new(pts)
@@ -83,7 +87,11 @@ fn offline_ply_and_obj_hold_the_closed_sphere() {
         assert!(q.is_clean(), "{q:?}");
         assert_eq!(q.boundary_loops, 0, "{q:?}");
         let exact = 4.0 * PI * 0.09;
-        assert!((mesh.area() - exact).abs() / exact < 0.01, "{}", mesh.area());
+        assert!(
+            (mesh.area() - exact).abs() / exact < 0.01,
+            "{}",
+            mesh.area()
+        );
         assert!(mesh.signed_volume() > 0.0, "faces outward");
     }
 }
@@ -193,7 +201,11 @@ fn bad_input_and_parameters_are_named() {
             rule,
         ]);
         assert!(!o.status.success(), "{rule}");
-        assert!(text(&o).contains(&format!("'{name}'")), "{rule}: {}", text(&o));
+        assert!(
+            text(&o).contains(&format!("'{name}'")),
+            "{rule}: {}",
+            text(&o)
+        );
         assert!(!out.exists(), "{rule} wrote output");
     }
 }

@@ -9,7 +9,9 @@
 //! ears (convex corners with no other loop vertex inside) the one whose smallest 3-D
 //! angle is largest is cut first, so the patch avoids slivers. The patch's triangles run
 //! each boundary edge opposite to the triangle already on it, so the orientation stays
-//! consistent; no vertex is added. A loop that visits a vertex twice is split there into
+//! consistent; no vertex is added. The rim of a separate piece of fewer than twice as
+//! many triangles as the rim has edges is not a hole and stays open, and so does a loop
+//! whose patch would repeat a triangle of the mesh. A loop that visits a vertex twice is split there into
 //! simple loops, each closed on its own; a loop whose projection folds (no ear left), or
 //! whose patch would reuse an edge of the mesh, is left open.
 
@@ -63,14 +65,31 @@ pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
 pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
     let loops = boundary_loops(mesh);
     let mut edges: HashSet<u64> = edge_uses(&mesh.triangles).keys().copied().collect();
+    let piece_size = piece_sizes(mesh);
+    let key = |t: &[u32; 3]| {
+        let mut k = *t;
+        k.sort_unstable();
+        k
+    };
+    let mut faces: HashSet<[u32; 3]> = mesh.triangles.iter().map(key).collect();
     let mut filled = 0;
     for lp in loops.iter().flat_map(|l| simple_loops(l)) {
         if lp.len() < 3 || lp.len() > max_edges {
             continue;
         }
+        // The rim of a small separate patch, not a hole in a surface: closing it would
+        // glue a second sheet onto the patch.
+        if piece_size[lp[0] as usize] < 2 * lp.len() {
+            continue;
+        }
         // The patch runs the loop backwards.
         let poly: Vec<u32> = lp.iter().rev().copied().collect();
         if let Some(patch) = clip_ears(mesh, &poly, &edges) {
+            // A patch repeating a triangle would make a two-sided sliver, not a surface.
+            if patch.iter().any(|t| faces.contains(&key(t))) {
+                continue;
+            }
+            faces.extend(patch.iter().map(key));
             for t in &patch {
                 for k in 0..3 {
                     edges.insert(edge_key(t[k], t[(k + 1) % 3]));
@@ -81,6 +100,31 @@ pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
         }
     }
     filled
+}
+
+/// Per vertex, the number of triangles of its connected piece.
+fn piece_sizes(mesh: &Mesh) -> Vec<usize> {
+    let n = mesh.vertices.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut v: usize) -> usize {
+        while parent[v] != v {
+            parent[v] = parent[parent[v]];
+            v = parent[v];
+        }
+        v
+    }
+    for t in &mesh.triangles {
+        let a = root(&mut parent, t[0] as usize);
+        for &v in &t[1..] {
+            let b = root(&mut parent, v as usize);
+            parent[b] = a;
+        }
+    }
+    let mut count = vec![0usize; n];
+    for t in &mesh.triangles {
+        count[root(&mut parent, t[0] as usize)] += 1;
+    }
+    (0..n).map(|v| count[root(&mut parent, v)]).collect()
 }
 
 /// A loop that visits a vertex more than once split there into simple loops.

@@ -11,7 +11,9 @@ use super::log::Logger;
 use super::{qos, Shutdown};
 use crate::bag::{bag_info, BagReader, BagWriteOptions, BagWriter, Qos, TopicHandle};
 use crate::msg::any::{canonical, is_known, AnyMessage};
-use crate::msg::{shape, BodySize, Marker, MarkerArray, ModelCoefficients, PointCloud2, RosMessage};
+use crate::msg::{
+    shape, BodySize, Marker, MarkerArray, ModelCoefficients, PointCloud2, RosMessage,
+};
 use anyhow::{anyhow, bail, Result};
 use ros2_client::Subscription;
 use std::collections::BTreeMap;
@@ -210,10 +212,9 @@ impl AnySubscription {
                 .map_err(e)?
                 .map(|(m, _)| AnyMessage::MarkerArray(m)),
             AnySubscription::Marker(s) => s.take().map_err(e)?.map(|(m, _)| AnyMessage::Marker(m)),
-            AnySubscription::ShapeMesh(s) => s
-                .take()
-                .map_err(e)?
-                .map(|(m, _)| AnyMessage::ShapeMesh(m)),
+            AnySubscription::ShapeMesh(s) => {
+                s.take().map_err(e)?.map(|(m, _)| AnyMessage::ShapeMesh(m))
+            }
         })
     }
 
