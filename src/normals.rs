@@ -301,7 +301,7 @@ mod tests {
             estimate_normals(&points, &NormalParams::default(), [0.0; 3]).expect("valid params");
         assert!(normals.iter().all(|n| !n.is_finite()));
         let bad = NormalParams { k: 0, radius: 0.0 };
-        let err = estimate_normals(&points, &bad, [0.0; 3]).unwrap_err();
+        let err = estimate_normals(&points, &bad, [0.0; 3]).expect_err("bad parameters");
         assert!(err
             .to_string()
             .contains("k > 0 or a positive finite radius"));

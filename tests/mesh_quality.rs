@@ -251,8 +251,8 @@ fn both_methods_on_the_same_sphere_cap() {
 #[test]
 fn bad_input_names_the_problem() {
     let p = GreedyParams::default();
-    let nan = vec![[f32::NAN, 0.0, 0.0]; 10];
-    let e = greedy_projection(&nan, &vec![[0.0, 0.0, 1.0]; 10], &p).expect_err("no points");
+    let nan = [[f32::NAN, 0.0, 0.0]; 10];
+    let e = greedy_projection(&nan, &[[0.0, 0.0, 1.0]; 10], &p).expect_err("no points");
     assert!(
         matches!(
             e,

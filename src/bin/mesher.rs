@@ -100,7 +100,7 @@ fn write_mesh_file(setup: &Setup, input: &Path, output: &Path) -> Result<(), Str
         mesh.write_ply(output, &format!("mesher: {}", input.display()))
     }
     .map_err(|e| e.to_string())?;
-    setup.log.info(&format!(
+    setup.log.info(format!(
         "{}: {} vertices, {} triangles",
         output.display(),
         mesh.vertices.len(),

@@ -33,7 +33,7 @@ pub mod gp3;
 pub mod holes;
 pub mod quality;
 pub mod ros;
-mod stitch;
+pub mod stitch;
 pub mod vtk;
 
 use crate::camera::mesh::{self as filemesh, MeshFile};

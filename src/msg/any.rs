@@ -13,7 +13,7 @@ pub enum AnyMessage {
     BodySize(BodySize),
     ModelCoefficients(ModelCoefficients),
     MarkerArray(MarkerArray),
-    Marker(Marker),
+    Marker(Box<Marker>),
     ShapeMesh(shape::Mesh),
 }
 
@@ -45,7 +45,7 @@ impl AnyMessage {
             BodySize::TYPE_NAME => from_cdr(payload).map(AnyMessage::BodySize),
             ModelCoefficients::TYPE_NAME => from_cdr(payload).map(AnyMessage::ModelCoefficients),
             MarkerArray::TYPE_NAME => from_cdr(payload).map(AnyMessage::MarkerArray),
-            Marker::TYPE_NAME => from_cdr(payload).map(AnyMessage::Marker),
+            Marker::TYPE_NAME => from_cdr(payload).map(|m| AnyMessage::Marker(Box::new(m))),
             shape::Mesh::TYPE_NAME => from_cdr(payload).map(AnyMessage::ShapeMesh),
             _ => return None,
         })
@@ -68,7 +68,7 @@ impl AnyMessage {
             AnyMessage::BodySize(m) => to_cdr(m),
             AnyMessage::ModelCoefficients(m) => to_cdr(m),
             AnyMessage::MarkerArray(m) => to_cdr(m),
-            AnyMessage::Marker(m) => to_cdr(m),
+            AnyMessage::Marker(m) => to_cdr(m.as_ref()),
             AnyMessage::ShapeMesh(m) => to_cdr(m),
         }
     }
@@ -121,7 +121,7 @@ mod tests {
             AnyMessage::MarkerArray(MarkerArray {
                 markers: vec![super::super::Marker::default()],
             }),
-            AnyMessage::Marker(Marker::default()),
+            AnyMessage::Marker(Box::default()),
             AnyMessage::ShapeMesh(shape::Mesh {
                 triangles: vec![shape::MeshTriangle {
                     vertex_indices: [0, 1, 2],

@@ -211,7 +211,10 @@ impl AnySubscription {
                 .take()
                 .map_err(e)?
                 .map(|(m, _)| AnyMessage::MarkerArray(m)),
-            AnySubscription::Marker(s) => s.take().map_err(e)?.map(|(m, _)| AnyMessage::Marker(m)),
+            AnySubscription::Marker(s) => s
+                .take()
+                .map_err(e)?
+                .map(|(m, _)| AnyMessage::Marker(Box::new(m))),
             AnySubscription::ShapeMesh(s) => {
                 s.take().map_err(e)?.map(|(m, _)| AnyMessage::ShapeMesh(m))
             }
