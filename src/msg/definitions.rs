@@ -311,6 +311,24 @@ std_msgs/Header header
 Detection3D[] detections
 ";
 
+/// `shape_msgs/msg/MeshTriangle`.
+pub const MESH_TRIANGLE: &str = "\
+# Definition of a triangle's vertices.
+
+uint32[3] vertex_indices
+";
+
+/// `shape_msgs/msg/Mesh`.
+pub const SHAPE_MESH: &str = "\
+# Definition of a mesh.
+
+# List of triangles; the index values refer to positions in vertices[].
+MeshTriangle[] triangles
+
+# The actual vertices that make up the mesh.
+geometry_msgs/Point[] vertices
+";
+
 /// `livestock_perception/msg/BodySize`, from `msg/BodySize.msg`.
 pub const BODY_SIZE: &str = include_str!("../../msg/BodySize.msg");
 
@@ -342,4 +360,6 @@ pub const ALL: &[(&str, &str)] = &[
     ("vision_msgs/msg/BoundingBox3D", BOUNDING_BOX3D),
     ("vision_msgs/msg/Detection3D", DETECTION3D),
     ("vision_msgs/msg/Detection3DArray", DETECTION3D_ARRAY),
+    ("shape_msgs/msg/MeshTriangle", MESH_TRIANGLE),
+    ("shape_msgs/msg/Mesh", SHAPE_MESH),
 ];

@@ -337,6 +337,10 @@ fn every_mirror_matches_its_definition() {
         detections: vec![detection],
         ..Detection3DArray::default()
     });
+    check(&shape::Mesh {
+        triangles: vec![shape::MeshTriangle::default()],
+        vertices: vec![Point::default()],
+    });
 }
 
 #[test]
