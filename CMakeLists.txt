@@ -19,7 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
 # the launch files where `ros2 launch livestock_perception barn.launch.yaml` finds them.
 find_program(CARGO cargo REQUIRED)
 set(LP_RUST_TARGET_DIR ${CMAKE_CURRENT_BINARY_DIR}/cargo)
-set(LP_BINARIES camera_driver filter segmenter measurer bag topic launch make_scenarios calibrate scan accuracy make_mesh_animal vfh_classifier vfh_library)
+set(LP_BINARIES camera_driver filter segmenter vfh_classifier icp_stitcher mesher measurer bag topic launch make_scenarios calibrate scan accuracy make_mesh_animal vfh_library register)
 add_custom_target(${PROJECT_NAME}_rust ALL
   COMMAND ${CARGO} build --release --locked --bins --target-dir ${LP_RUST_TARGET_DIR}
   WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}

@@ -1,9 +1,11 @@
-# The barn pipeline, as far as it is built: the depth camera's driver publishes raw
-# frames on /barn/camera/points (and the simulator's ground truth on
-# /barn/truth/body_size); the filter crops, cleans and voxelizes them onto
-# /barn/points_filtered; the segmenter finds the ground and the clusters and publishes
-# /barn/clusters (ground-aligned frame) and /barn/ground_plane; the measurer measures
-# the largest cluster (until the classifier and stitcher exist) and publishes
+# The barn pipeline, seven nodes: the depth camera's driver publishes raw frames on
+# /barn/camera/points (and the simulator's ground truth on /barn/truth/body_size); the
+# filter crops, cleans and voxelizes them onto /barn/points_filtered; the segmenter
+# finds the ground and the clusters and publishes /barn/clusters (ground-aligned frame)
+# and /barn/ground_plane; the VFH classifier keeps the animal's cluster
+# (/barn/animal/points, /barn/animal/detections); the ICP stitcher registers its views
+# into one model (/barn/animal/model, every `views` views); the mesher meshes the model
+# (/barn/animal/mesh, /barn/animal/mesh_raw); the measurer measures it and publishes
 # /barn/body_size (one track per animal) and /barn/body_size/markers.
 #
 #   ros2 launch livestock_perception barn.launch.yaml frames:=100
@@ -60,14 +62,42 @@ launch:
 
 - node:
     pkg: "livestock_perception"
+    exec: "vfh_classifier"
+    name: "vfh_classifier"
+    namespace: "/barn"
+    output: "screen"
+    param:
+    # The camera in the segmenter's ground frame: straight above the origin at its
+    # height (camera_driver's default position is 1.2 m up).
+    - {name: "viewpoint", value: "[0.0, 0.0, 1.2]"}
+
+- node:
+    pkg: "livestock_perception"
+    exec: "icp_stitcher"
+    name: "icp_stitcher"
+    namespace: "/barn"
+    output: "screen"
+    remap:
+    # The classifier's accepted cluster, one view per frame.
+    - {from: "clusters", to: "animal/points"}
+    param:
+    - {name: "mode", value: "sequence"}
+    - {name: "views", value: "10"}
+
+- node:
+    pkg: "livestock_perception"
+    exec: "mesher"
+    name: "mesher"
+    namespace: "/barn"
+    output: "screen"
+
+- node:
+    pkg: "livestock_perception"
     exec: "measurer"
     name: "measurer"
     namespace: "/barn"
     output: "screen"
-    remap:
-    # Until the classifier and stitcher exist: the segmenter's clusters, label 0 (the
-    # largest) measured.
-    - {from: "animal/model", to: "clusters"}
     param:
-    - {name: "input.label", value: "0"}
+    # The stitched model carries no label field: every point is the animal.
+    - {name: "input.label", value: "-1"}
     - {name: "species", value: "$(var species)"}

@@ -247,8 +247,20 @@ fn dry_run_of_barn_shows_each_nodes_argv() {
                 "--ros-args -r __node:=segmenter -r __ns:=/barn".to_string()
             ),
             (
+                "vfh_classifier".to_string(),
+                "--ros-args -r __node:=vfh_classifier -r __ns:=/barn -p 'viewpoint:=[0.0, 0.0, 1.2]'".to_string()
+            ),
+            (
+                "icp_stitcher".to_string(),
+                "--ros-args -r __node:=icp_stitcher -r __ns:=/barn -p mode:=sequence -p views:=10 -r clusters:=animal/points".to_string()
+            ),
+            (
+                "mesher".to_string(),
+                "--ros-args -r __node:=mesher -r __ns:=/barn".to_string()
+            ),
+            (
                 "measurer".to_string(),
-                "--ros-args -r __node:=measurer -r __ns:=/barn -p input.label:=0 -p species:=cattle -r animal/model:=clusters".to_string()
+                "--ros-args -r __node:=measurer -r __ns:=/barn -p input.label:=-1 -p species:=cattle".to_string()
             ),
         ]
     );
