@@ -2807,9 +2807,24 @@ launch:
                     "--ros-args -r __node:=segmenter -r __ns:=/barn".to_string()
                 ),
                 (
+                    "vfh_classifier",
+                    "vfh_classifier",
+                    "--ros-args -r __node:=vfh_classifier -r __ns:=/barn -p viewpoint:=[0.0, 0.0, 1.2]".to_string()
+                ),
+                (
+                    "icp_stitcher",
+                    "icp_stitcher",
+                    "--ros-args -r __node:=icp_stitcher -r __ns:=/barn -p mode:=sequence -p views:=10 -r clusters:=animal/points".to_string()
+                ),
+                (
+                    "mesher",
+                    "mesher",
+                    "--ros-args -r __node:=mesher -r __ns:=/barn".to_string()
+                ),
+                (
                     "measurer",
                     "measurer",
-                    "--ros-args -r __node:=measurer -r __ns:=/barn -p input.label:=0 -p species:=cattle -r animal/model:=clusters".to_string()
+                    "--ros-args -r __node:=measurer -r __ns:=/barn -p input.label:=-1 -p species:=cattle".to_string()
                 ),
             ]
         );
