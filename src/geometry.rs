@@ -1,4 +1,4 @@
-//! Plane geometry shared by the simulator's truth and the measurer.
+//! Geometry shared by the simulator's truth, the measurer, `scan` and the stance search.
 
 /// Perimeter and vertices (counter-clockwise) of the convex hull of 2-D points.
 pub fn convex_hull(points: &[[f64; 2]]) -> (f64, Vec<[f64; 2]>) {
@@ -38,4 +38,14 @@ pub fn convex_hull(points: &[[f64; 2]]) -> (f64, Vec<[f64; 2]>) {
         })
         .sum();
     (perimeter, hull)
+}
+
+/// The `q` quantile (0..=1, nearest rank) of `values`, which are reordered (partly: a
+/// selection, not a sort; `measure::axis::quantile` sorts); NaN when empty.
+pub fn quantile(values: &mut [f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((values.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    *values.select_nth_unstable_by(k, f64::total_cmp).1
 }

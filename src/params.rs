@@ -261,6 +261,22 @@ impl ParamSpec {
     }
 }
 
+/// The `--help` listing of `specs` a tool prints under its usage: one line each, name,
+/// type, default and description.
+pub fn help_listing(specs: &[ParamSpec]) -> String {
+    let mut out = String::from("\nparameters (--ros-args -p name:=value):\n");
+    for spec in specs {
+        out.push_str(&format!(
+            "  {} ({}, default {}): {}\n",
+            spec.name,
+            spec.default.type_name(),
+            spec.default,
+            spec.description
+        ));
+    }
+    out
+}
+
 /// `specs` with the ranges of `ranges` set, by parameter name (a name not among `specs`
 /// is left out; the stages' tests check every name is declared).
 pub fn with_ranges(mut specs: Vec<ParamSpec>, ranges: &[(&str, ParamRange)]) -> Vec<ParamSpec> {

@@ -51,6 +51,7 @@
 
 use crate::cloud::Cloud;
 use crate::filter::{statistical_outlier, voxel_grid, FilterError, StatisticalParams, VoxelParams};
+use crate::geometry::quantile;
 use crate::io::IoError;
 use crate::measure::{self, MeasureError, MeasureParams, Measurement, Species};
 use crate::msg::{BodySize, Header, Time};
@@ -864,12 +865,6 @@ fn is_thick(points: &[[f32; 3]], idx: &[usize], min_thickness: f64) -> bool {
 }
 
 /// The `q` quantile of `v` (0..=1), `v` not empty.
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    let k = ((v.len() - 1) as f64 * q).round() as usize;
-    let (_, x, _) = v.select_nth_unstable_by(k, f64::total_cmp);
-    *x
-}
-
 /// Signed distances of `idx` to the plane.
 fn distances(points: &[[f32; 3]], idx: &[usize], plane: &[f64; 4]) -> Vec<f64> {
     let n = Vector3::new(plane[0], plane[1], plane[2]);

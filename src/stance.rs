@@ -29,7 +29,7 @@
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use std::collections::HashMap;
 
-use crate::geometry::convex_hull;
+use crate::geometry::{convex_hull, quantile};
 
 /// How the standing plane is searched for.
 #[derive(Clone, Debug, PartialEq)]
@@ -274,11 +274,6 @@ fn plane_normal(points: &[Vector3<f64>]) -> Option<Vector3<f64>> {
         return None;
     }
     Some(eig.eigenvectors.column(order[0]).into_owned().normalize())
-}
-
-fn quantile(values: &mut [f64], q: f64) -> f64 {
-    let k = ((values.len() - 1) as f64 * q).round() as usize;
-    *values.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// The plane `points` stand on, searched over all directions or, with `hint`, within

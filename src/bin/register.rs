@@ -4,7 +4,7 @@
 use anyhow::{bail, Context, Result};
 use livestock_perception::io::read_cloud;
 use livestock_perception::node::args;
-use livestock_perception::params::{Params, ParamsFile};
+use livestock_perception::params::{help_listing, Params, ParamsFile};
 use livestock_perception::register::{
     coarse_guess, isometry_from_rigid, param_specs, register_to, rigid_from_isometry, IcpParams,
     Method, Target,
@@ -43,18 +43,7 @@ failed: too few correspondences, diverged, fitness below icp.min_fitness).
 ";
 
 fn help() -> String {
-    let mut out = USAGE.to_string();
-    out.push_str("\nparameters (--ros-args -p name:=value):\n");
-    for spec in param_specs("icp.") {
-        out.push_str(&format!(
-            "  {} ({}, default {}): {}\n",
-            spec.name,
-            spec.default.type_name(),
-            spec.default,
-            spec.description
-        ));
-    }
-    out
+    format!("{USAGE}{}", help_listing(&param_specs("icp.")))
 }
 
 enum Guess {

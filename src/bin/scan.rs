@@ -4,7 +4,7 @@
 use anyhow::{bail, Context, Result};
 use livestock_perception::measure::Species;
 use livestock_perception::node::args;
-use livestock_perception::params::{Params, ParamsFile};
+use livestock_perception::params::{help_listing, Params, ParamsFile};
 use livestock_perception::scan::{param_specs, scan_files, GroundHint, ScanInput, ScanParams};
 use std::process::ExitCode;
 
@@ -50,18 +50,7 @@ fn vector<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
 }
 
 fn help() -> String {
-    let mut out = USAGE.to_string();
-    out.push_str("\nparameters (--ros-args -p name:=value):\n");
-    for spec in param_specs() {
-        out.push_str(&format!(
-            "  {} ({}, default {}): {}\n",
-            spec.name,
-            spec.default.type_name(),
-            spec.default,
-            spec.description
-        ));
-    }
-    out
+    format!("{USAGE}{}", help_listing(&param_specs()))
 }
 
 fn run() -> Result<Option<String>> {
