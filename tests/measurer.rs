@@ -4,13 +4,15 @@
 //! node goes on; bad parameters named; and on DDS (its own ROS_DOMAIN_ID, bounded
 //! waits) `bag play` -> measurer -> `bag record` of BodySize and MarkerArray.
 
+#[path = "support/model_bag.rs"]
+mod model_bag;
 #[path = "support/process.rs"]
 mod process;
 
-use livestock_perception::bag::{BagReader, BagWriter, ReadOptions};
+use livestock_perception::bag::{BagReader, ReadOptions};
 use livestock_perception::cloud::{Cloud, Field};
 use livestock_perception::msg::{from_cdr, BodySize, Marker, MarkerArray};
-use livestock_perception::node::qos;
+use model_bag::cloud_bag;
 use process::{stderr_text, wait_exit};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -163,24 +165,6 @@ fn offline_chain_measures_the_largest_cluster_within_2_percent_of_truth() {
     assert_eq!(b.len(), 8, "every frame measured");
     assert_eq!(b.last().map(|b| b.num_views), Some(8));
     check_sizes(&b, &m, truth_withers(&camera));
-}
-
-/// A bag of clouds on /barn/animal/model, 100 ms apart.
-fn cloud_bag(path: &Path, clouds: &[Cloud]) {
-    let mut w = BagWriter::create(path).expect("creates");
-    let h = w
-        .add_topic(
-            "/barn/animal/model",
-            "sensor_msgs/msg/PointCloud2",
-            &qos::CLOUD_OUT,
-        )
-        .expect("topic");
-    for (i, c) in clouds.iter().enumerate() {
-        let t = 1_000_000_000 + i as u64 * 100_000_000;
-        let c = c.clone().with_header("ground", t as i64);
-        w.write_cloud(h, t, &c).expect("writes");
-    }
-    w.finish().expect("finishes");
 }
 
 /// The clouds on /barn/clusters of a bag.

@@ -3,16 +3,18 @@
 //! shape_msgs/Mesh, the same mesh); bad input and parameters named; and on DDS (its own
 //! ROS_DOMAIN_ID, bounded waits) `bag play` -> mesher -> `bag record`.
 
+#[path = "support/model_bag.rs"]
+mod model_bag;
 #[path = "support/process.rs"]
 mod process;
 
-use livestock_perception::bag::{BagReader, BagWriter, ReadOptions};
+use livestock_perception::bag::{BagReader, ReadOptions};
 use livestock_perception::camera::mesh::MeshFile;
 use livestock_perception::cloud::Cloud;
 use livestock_perception::io::write_cloud;
 use livestock_perception::mesh::{quality, Mesh};
 use livestock_perception::msg::{from_cdr, shape, Marker, RosMessage};
-use livestock_perception::node::qos;
+use model_bag::cloud_bag;
 use process::{stderr_text, wait_exit};
 use std::f64::consts::PI;
 use std::path::Path;
@@ -136,24 +138,6 @@ fn check_messages(markers: &[Marker], meshes: &[shape::Mesh]) {
     let mesh = Mesh::from_indexed(&vertices, &tris);
     let q = quality::check(&mesh);
     assert!(q.is_clean() && q.boundary_loops == 0, "{q:?}");
-}
-
-/// A bag of clouds on /barn/animal/model, 100 ms apart.
-fn cloud_bag(path: &Path, clouds: &[Cloud]) {
-    let mut w = BagWriter::create(path).expect("creates");
-    let h = w
-        .add_topic(
-            "/barn/animal/model",
-            "sensor_msgs/msg/PointCloud2",
-            &qos::CLOUD_OUT,
-        )
-        .expect("topic");
-    for (i, c) in clouds.iter().enumerate() {
-        let t = 1_000_000_000 + i as u64 * 100_000_000;
-        let c = c.clone().with_header("ground", t as i64);
-        w.write_cloud(h, t, &c).expect("writes");
-    }
-    w.finish().expect("finishes");
 }
 
 #[test]
