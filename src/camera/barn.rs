@@ -466,6 +466,14 @@ pub mod proportions {
     /// How far the back dips below the mean of withers and hip height, as a fraction of
     /// the withers height.
     pub const BACK_DIP: f64 = 0.02;
+    /// x of the neck's base (inside the forequarter, in front of the withers).
+    pub const NECK_BASE_X: f64 = 0.36;
+    /// The head's back end at least this far forward (it hangs clear of the chest).
+    pub const HEAD_X: f64 = 0.62;
+    /// The neck's radius at most this fraction of the chest depth (`body_depth`), and
+    /// its top this fraction of the depth below the withers.
+    pub const NECK_MAX: f64 = 0.17;
+    pub const NECK_TOP: f64 = 0.02;
 }
 
 /// How the trunk of a generated animal is built.
@@ -547,8 +555,10 @@ fn ellipsoid_landmarks(dims: &AnimalDims) -> Landmarks {
         hip_x: HIND_X * l,
         // Just behind the front legs.
         girth_x: FRONT_LEG_X * l - 2.0 * dims.leg_radius,
+        // The point of shoulder: the forequarter's front-most point, below the neck.
         shoulder_z: hw - 0.5 * d,
-        pin_z: hh - 0.35 * hind_depth,
+        // The pin bones: the hindquarter's rear-most point.
+        pin_z: hh - 0.5 * hind_depth,
         region_half_length: 0.06 * l,
         region_half_width: 0.25 * w,
     }
@@ -613,33 +623,47 @@ pub fn add_styled_animal(
     }
 
     if style.head {
-        // Head: tilted nose-down, placed forward of the torso with its top 10 % of its
-        // height below the withers; head and neck turned about the neck's base.
-        let neck_base = Vec3::new(0.36 * l, 0.0, zc + 0.2 * d);
+        // The neck joins the trunk high, in front of the withers, and carries the head
+        // clear of the chest: the point of shoulder (the front of the chest below the
+        // neck, `shoulder_z`) stays on the visible surface whatever the head's pitch and
+        // turn. The neck's round section is at most `NECK_MAX` of the chest depth across
+        // and its top `NECK_TOP` of the depth below the withers, so its underside is
+        // at least 0.14 depths above the trunk's mid-height; it ends at the back of the
+        // head (the poll) or at the head's centre, whichever is higher.
+        let neck_r = dims.neck_radius.min(NECK_MAX * d);
+        let neck_base = Vec3::new(
+            NECK_BASE_X * l,
+            0.0,
+            dims.withers_height - NECK_TOP * d - neck_r,
+        );
         let yaw = rot_z(style.head_yaw_deg);
         let tilt = rot_y(dims.head_pitch_deg);
         let semi = Vec3::new(dims.head_length, dims.head_width, dims.head_height) * 0.5;
         let (s, c) = dims.head_pitch_deg.to_radians().sin_cos();
         let head_half_z = ((semi.x * s).powi(2) + (semi.z * c).powi(2)).sqrt();
         let straight = Vec3::new(
-            0.5 * l + 0.45 * dims.head_length,
+            HEAD_X * l + semi.x,
             0.0,
             dims.withers_height - head_half_z - 0.1 * dims.head_height,
         );
-        let head_center = if style.head_yaw_deg == 0.0 {
-            straight
-        } else {
-            neck_base + yaw * (straight - neck_base)
+        let poll = straight + tilt * Vec3::new(-0.6 * semi.x, 0.0, 0.0);
+        let neck_end = if poll.z > straight.z { poll } else { straight };
+        let turned = |p: Vec3| {
+            if style.head_yaw_deg == 0.0 {
+                p
+            } else {
+                neck_base + yaw * (p - neck_base)
+            }
         };
         scene.add(
-            Shape::ellipsoid(to_barn(head_center), semi, turn * yaw * tilt),
+            Shape::ellipsoid(to_barn(turned(straight)), semi, turn * yaw * tilt),
             Label::Head,
         );
         scene.add(
             Shape::Capsule {
                 a: to_barn(neck_base),
-                b: to_barn(head_center),
-                radius: dims.neck_radius,
+                b: to_barn(turned(neck_end)),
+                radius: neck_r,
             },
             Label::Neck,
         );

@@ -17,15 +17,17 @@
 //! 7. the rump section at the hips, above a third of the way up from the trunk's
 //!    underside ahead of the hind legs (the legs join below):
 //!    rump width (both sides seen);
-//! 8. the point of shoulder: the front outline at `shoulder_drop` of the chest depth
-//!    below the withers; where the neck covers that height (the outline jumps forward by
-//!    more than a tenth of the leg base going up), the most forward outline point below
-//!    the neck; the pin bone: the rear outline at `pin_drop` of the chest depth below the
-//!    hips. Body length is their distance.
+//! 8. the point of shoulder: the most forward point of the chest's front below the neck
+//!    (the outline, read in horizontal bands from `FRONT_FROM` of the chest depth up,
+//!    jumps forward where the neck leaves the chest); the pin bone: the rear-most point
+//!    of the rear between the trunk's underside and the hips. Each is the vertex of a
+//!    quadric fitted to the cap of the end surface's points (the trunk in each band
+//!    ends at a gap of two point spacings: a head hanging in front is not trunk).
+//!    Body length is their distance.
 
 use super::axis::{principal, Principal};
 use super::profile::{
-    cap_extreme, cap_top, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
+    cap_top, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
     Column, Sz,
 };
 use super::section::{convex_hull, coverage, mirror_completed, smooth_perimeter};
@@ -52,6 +54,10 @@ const RUMP_CUT: f64 = 0.3;
 
 /// A gap along the axis this long (leg bases) ends the trunk's outline in a band.
 const GAP: f64 = 0.06;
+
+/// The front outline is read from this fraction of the chest depth above the chest
+/// floor (below, the brisket curves back under the chest).
+const FRONT_FROM: f64 = 0.3;
 
 /// Depth of the cap of an outline's extreme, leg bases.
 const OUTLINE_CAP: f64 = 0.05;
@@ -157,6 +163,29 @@ fn landmark(frame: &Frame, b: Sz, support: f64) -> Landmark {
 /// Support of an extremum read from `n` points: 1 from ten points on.
 fn support_of(n: usize) -> f64 {
     (n as f64 / 10.0).min(1.0)
+}
+
+/// The median distance from a point to its nearest neighbour, over up to 200 of the
+/// points spread through the cloud (the cloud's sampling, e.g. a voxel grid's leaf);
+/// 0 for fewer than two points.
+fn point_spacing(pts: &[P3]) -> f64 {
+    let cloud: Vec<[f32; 3]> = pts
+        .iter()
+        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+        .collect();
+    let tree = crate::spatial::PointTree::new(&cloud);
+    let step = (cloud.len() / 200).max(1);
+    let mut d: Vec<f64> = cloud
+        .iter()
+        .step_by(step)
+        .filter_map(|q| tree.nearest_k(q, 2).get(1).map(|n| f64::from(n.1).sqrt()))
+        .collect();
+    let m = super::axis::quantile(&mut d, 0.5);
+    if m.is_finite() {
+        m
+    } else {
+        0.0
+    }
 }
 
 /// Measures the animal in `points` (see [`super::measure`]).
@@ -412,96 +441,130 @@ pub fn measure_points(
         }
     }
 
-    // 8. Point of shoulder and pin bone, on the trunk's outline in horizontal bands.
+    // 8. Point of shoulder and pin bone: the most forward point of the chest's front
+    // below the neck, the rear-most point of the rear; each the vertex of a quadric
+    // fitted to the cap of the trunk's end surface, read in horizontal bands.
     let band = params.band_m;
-    let gap = GAP * base;
+    // A gap wider than two point spacings (or `GAP` leg bases) ends the trunk.
+    let ends: Vec<P3> = body
+        .iter()
+        .filter(|p| p[0] > front.centre() || p[0] < hind.centre())
+        .copied()
+        .collect();
+    let gap = (GAP * base).max(2.0 * point_spacing(&ends));
     let outline_cap = OUTLINE_CAP * base;
     // The trunk's points in the band at `z`, from the legs outwards until a gap (a head
-    // hanging in front of the chest is not trunk), as (t, distance outwards).
-    let outline = |z: f64, forward: bool| -> Option<(f64, f64, usize)> {
+    // hanging in front of the chest is not trunk), as `[distance outwards, t, z]`
+    // sorted outwards; empty when the band has no trunk there.
+    let run_at = |z: f64, forward: bool| -> Vec<Sz> {
         let sign = if forward { 1.0 } else { -1.0 };
         let start = if forward {
             front.centre()
         } else {
             -hind.centre()
         };
-        let mut run: Vec<[f64; 2]> = body
+        let mut run: Vec<Sz> = body
             .iter()
             .filter(|p| (p[2] - z).abs() <= band && sign * p[0] >= start)
-            .map(|p| [p[1], sign * p[0]])
+            .map(|p| [sign * p[0], p[1], p[2]])
             .collect();
-        run.sort_by(|a, b| a[1].total_cmp(&b[1]));
-        let first = run.first()?[1];
-        if first - start > gap {
-            return None;
+        run.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        if run.first().is_none_or(|p| p[0] - start > gap) {
+            return Vec::new();
         }
         let end = run
             .windows(2)
-            .position(|w| w[1][1] - w[0][1] > gap)
+            .position(|w| w[1][0] - w[0][0] > gap)
             .map_or(run.len(), |i| i + 1);
         run.truncate(end);
-        let ([t, v], n) = cap_extreme(&run, outline_cap).or_else(|| run.last().map(|p| (*p, 1)))?;
-        Some((t, sign * v, n))
+        run
     };
-    let mut shoulder = None;
-    if withers_z.is_finite() && chest_depth.is_finite() {
-        let z_sh = withers_z - params.shoulder_drop * chest_depth;
-        // The front outline from low on the chest up to the shoulder height; the neck
-        // shows as a forward jump of the outline that lasts (two bands in a row more
-        // than a tenth of the leg base ahead of the median of the bands below).
-        let z_start = chest_floor_z + 0.1 * chest_depth;
-        let mut bands: Vec<(f64, f64, f64, usize)> = Vec::new(); // (z, s, t, n)
-        let mut z = z_start;
-        while z <= z_sh + 2.0 * band {
-            if let Some((t, s, n)) = outline(z, true) {
-                bands.push((z, s, t, n));
+    // The runs of the bands from `from` up to `to`, one band height apart: `(z, run)`.
+    let runs_of = |from: f64, to: f64, forward: bool| -> Vec<(f64, Vec<Sz>)> {
+        let mut out = Vec::new();
+        let mut z = from;
+        while z <= to {
+            let run = run_at(z, forward);
+            if !run.is_empty() {
+                out.push((z, run));
             }
             z += band;
         }
-        let jump = 0.1 * base;
-        let mut neck_at = bands.len();
-        for i in 3..bands.len() {
-            let mut below: Vec<f64> = bands[i.saturating_sub(4)..i].iter().map(|b| b.1).collect();
-            let m = super::axis::quantile(&mut below, 0.5);
-            let ahead = |k: usize| bands.get(k).is_some_and(|b| b.1 - m > jump);
-            if ahead(i) && (ahead(i + 1) || i + 1 == bands.len()) {
-                neck_at = i;
-                break;
-            }
-        }
-        let below_neck = &bands[..neck_at];
-        let at = below_neck
+        out
+    };
+    // The vertex of the end surface over runs (every other band: the bands overlap by
+    // half), as `([distance outwards, t, z], points, at an end of the runs)`.
+    let end_vertex = |runs: &[(f64, Vec<Sz>)]| -> Option<(Sz, usize, bool)> {
+        let pts: Vec<Sz> = runs
             .iter()
-            .filter(|b| (b.0 - z_sh).abs() <= 0.5 * band + 1e-9)
-            .max_by(|x, y| x.1.total_cmp(&y.1));
-        let chosen = match at {
-            Some(b) => Some(*b),
-            None => {
-                // Covered by the neck: the most forward outline of the bands just below
-                // it (the chest's front is flat in height near its extreme).
-                let from = below_neck.len().saturating_sub(3);
-                let pick = below_neck[from..]
-                    .iter()
-                    .copied()
-                    .max_by(|x, y| x.1.total_cmp(&y.1));
-                if pick.is_some() {
-                    notes.push(format!(
-                        "point of shoulder height {z_sh:.3} m is covered by the neck: the chest's front just below the neck is used"
-                    ));
-                    confidence *= 0.85;
-                }
-                pick
-            }
+            .step_by(2)
+            .flat_map(|(_, r)| r.iter().map(|p| [p[2], p[1], p[0]]))
+            .collect();
+        let ([z, t, out], n) = cap_top(&pts, outline_cap).or_else(|| {
+            pts.iter()
+                .max_by(|a, b| a[2].total_cmp(&b[2]))
+                .map(|p| (*p, 1))
+        })?;
+        let (lo, hi) = (runs.first()?.0, runs.last()?.0);
+        let at_end = runs.len() > 1 && (z >= hi - band || z <= lo + band);
+        Some(([out, t, z], n, at_end))
+    };
+    let mut shoulder = None;
+    if withers_z.is_finite() && chest_depth.is_finite() {
+        // The front from low on the chest up towards the withers; the neck shows as a
+        // forward jump of the outline, more than a tenth of the leg base ahead of every
+        // band below, for two bands in a row.
+        let runs = runs_of(
+            chest_floor_z + FRONT_FROM * chest_depth,
+            withers_z - 0.1 * chest_depth,
+            true,
+        );
+        let reach_of = |r: &Vec<Sz>| r.last().map_or(f64::NEG_INFINITY, |p| p[0]);
+        let reach: Vec<f64> = runs.iter().map(|r| reach_of(&r.1)).collect();
+        // The neck: the outline comes forward, more than a tenth of the leg base ahead
+        // of every band a tenth of the chest depth or more below, in two bands in a row
+        // (the chest's front rises more slowly; a neck that leaves the chest gradually
+        // is caught as well as one that juts out).
+        let jump = 0.1 * base;
+        let lag = ((0.1 * chest_depth / band).round() as usize).max(2);
+        let below_max = |i: usize| {
+            reach[..=(i - lag)]
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max)
         };
-        if let Some((z, s, t, n)) = chosen {
-            shoulder = Some(([s, t, z], n));
+        let ahead = |i: usize| i >= lag && i < reach.len() && reach[i] - below_max(i) > jump;
+        let neck_at = (lag..reach.len()).find(|&i| ahead(i) && (ahead(i + 1) || i + 1 == reach.len()));
+        // The chest's front ends below the neck's first bands: those already clearly
+        // ahead of the chest below, and one more (it may hold a few neck points).
+        let chest_front = match neck_at {
+            Some(i) => {
+                let m = below_max(i);
+                let mut e = i;
+                while e > 0 && reach[e - 1] > m + 0.25 * jump {
+                    e -= 1;
+                }
+                &runs[..e.saturating_sub(1)]
+            }
+            None => &runs[..],
+        };
+        if let Some((b, n, at_end)) = end_vertex(chest_front) {
+            if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
+                notes.push(
+                    "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
+                );
+                confidence *= 0.85;
+            }
+            shoulder = Some((b, n));
         }
     }
     let mut pin = None;
     if hip_z.is_finite() && chest_depth.is_finite() {
-        let z_pin = hip_z - params.pin_drop * chest_depth;
-        if let Some((t, s, n)) = outline(z_pin, false) {
-            pin = Some(([s, t, z_pin], n));
+        // The pin bones: the rear-most point of the rear between the trunk's underside
+        // and the hips.
+        let runs = runs_of(hip_z - 0.9 * chest_depth, hip_z - 0.05 * chest_depth, false);
+        if let Some(([out, t, z], n, _)) = end_vertex(&runs) {
+            pin = Some(([-out, t, z], n));
         }
     }
     let body_length = match (&shoulder, &pin) {

@@ -71,21 +71,17 @@ pub enum MeasureError {
 /// |---|---|---|
 /// | `min_height_m` | 0.03 | points below this are ground residue, not animal |
 /// | `min_points` | 200 | fewer points: no measurement |
-/// | `band_m` | 0.015 | half height of the horizontal bands the front and rear outlines are read in |
+/// | `band_m` | 0.015 | half height of the horizontal bands the front and rear ends are read in |
 /// | `withers_window` | [-0.35, 0.12] | withers search, relative to the front legs' centre, leg bases |
 /// | `hip_window` | [-0.15, 0.30] | hip search, relative to the hind legs' centre, leg bases |
 /// | `back_window` | 0.1 | half width of the back search about the withers-hip midpoint, fraction of their distance |
 /// | `girth_behind` | 0.5 | girth section this many front-leg thicknesses behind the front legs' rear edge |
 /// | `section_half` | 0.3 | half thickness of a section slab, front-leg thicknesses |
-/// | `shoulder_drop` | 0.5 | point of shoulder this fraction of the chest depth below the withers |
-/// | `pin_drop` | 0.3 | pin bone this fraction of the chest depth below the hips |
 /// | `both_sides_coverage` | 0.6 | a section seen on both sides covers at least this fraction of directions |
 /// | `weight` | Schaeffer; Canul-Solis | see [`weight`] |
 ///
-/// `shoulder_drop` and `pin_drop` are body proportions: the point of shoulder sits about
-/// half-way down the chest, the pin bones a little below the hips. They locate the two
-/// landmarks' heights; the landmarks themselves are read from the outline at those
-/// heights.
+/// No body proportion places a landmark: the point of shoulder is the front's extreme
+/// below the neck and the pin bone the rear's extreme, both found on the surface.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeasureParams {
     pub min_height_m: f64,
@@ -96,8 +92,6 @@ pub struct MeasureParams {
     pub back_window: f64,
     pub girth_behind: f64,
     pub section_half: f64,
-    pub shoulder_drop: f64,
-    pub pin_drop: f64,
     pub both_sides_coverage: f64,
     pub weight: weight::WeightParams,
 }
@@ -113,8 +107,6 @@ impl Default for MeasureParams {
             back_window: 0.1,
             girth_behind: 0.5,
             section_half: 0.3,
-            shoulder_drop: 0.5,
-            pin_drop: 0.3,
             both_sides_coverage: 0.6,
             weight: weight::WeightParams::default(),
         }
@@ -172,8 +164,6 @@ impl MeasureParams {
             back_window: ranged("measure.back_window", 0.0, 0.5)?,
             girth_behind: ranged("measure.girth_behind", 0.0, 5.0)?,
             section_half: ranged("measure.section_half", 0.0, 5.0)?,
-            shoulder_drop: ranged("measure.shoulder_drop", 0.0, 1.0)?,
-            pin_drop: ranged("measure.pin_drop", 0.0, 1.0)?,
             both_sides_coverage: ranged("measure.both_sides_coverage", 0.0, 1.0)?,
             weight: weight::WeightParams::from_params(p)?,
         })
@@ -197,8 +187,6 @@ pub fn param_specs() -> Vec<ParamSpec> {
         dbl("measure.back_window", d.back_window, "half width of the back search about the withers-hip midpoint, fraction of their distance, in (0, 0.5)"),
         dbl("measure.girth_behind", d.girth_behind, "girth section this many front-leg thicknesses behind the legs' rear edge, in (0, 5)"),
         dbl("measure.section_half", d.section_half, "half thickness of a section slab, front-leg thicknesses, in (0, 5)"),
-        dbl("measure.shoulder_drop", d.shoulder_drop, "point of shoulder this fraction of the chest depth below the withers, in (0, 1)"),
-        dbl("measure.pin_drop", d.pin_drop, "pin bone this fraction of the chest depth below the hips, in (0, 1)"),
         dbl("measure.both_sides_coverage", d.both_sides_coverage, "a section covering at least this fraction of directions was seen on both sides, in (0, 1)"),
     ];
     specs.extend(weight::param_specs());
@@ -223,9 +211,9 @@ pub struct Landmarks {
     pub hip: Option<Landmark>,
     /// The back midway between withers and hips.
     pub back: Option<Landmark>,
-    /// Point of shoulder (front-most trunk point at shoulder height, below the neck).
+    /// Point of shoulder (the chest's front-most point, below the neck).
     pub shoulder_point: Option<Landmark>,
-    /// Pin bone (rear-most trunk point at pin height).
+    /// Pin bone (the trunk's rear-most point).
     pub pin_bone: Option<Landmark>,
     /// Lowest trunk point of the girth section (the chest floor).
     pub chest_floor: Option<Landmark>,
