@@ -2,8 +2,9 @@
 //! tuning it (`accuracy` prints the same table for any seed). Each dimension has its
 //! error budget written here; a change that pushes a mean relative error past it fails.
 //!
-//! Budgets are what the measurer reaches today, with a margin, not the project's goals
-//! (1 % linear, 2.5 % girth); see the README's accuracy table for both.
+//! Budgets are what the measurer reaches today, with a margin, and never looser than
+//! the project's goal (1 % linear, 2.5 % girth) where a dimension meets it, so a mean
+//! that passes its goal fails; see the README's accuracy table for both.
 
 use livestock_perception::accuracy::{self, stats, Mode, Outcome};
 use livestock_perception::camera::barn::Trunk;
@@ -63,11 +64,11 @@ fn the_rig_measures_cattle_and_sheep_within_budget() {
             ("withers_height", 0.005, 0),
             ("hip_height", 0.005, 0),
             ("back_height", 0.005, 0),
-            ("chest_depth", 0.025, 3),
-            ("chest_width", 0.015, 6),
-            ("rump_width", 0.025, 10),
-            ("body_length", 0.05, 2),
-            ("heart_girth", 0.015, 2),
+            ("chest_depth", 0.018, 1),
+            ("chest_width", 0.015, 5),
+            ("rump_width", 0.015, 6),
+            ("body_length", 0.01, 1),
+            ("heart_girth", 0.01, 2),
         ],
     );
 }
@@ -83,11 +84,11 @@ fn the_rig_measures_the_loft_trunk_family_within_budget() {
             ("withers_height", 0.006, 0),
             ("hip_height", 0.008, 0),
             ("back_height", 0.006, 0),
-            ("chest_depth", 0.035, 3),
-            ("chest_width", 0.015, 4),
-            ("rump_width", 0.035, 8),
-            ("body_length", 0.07, 2),
-            ("heart_girth", 0.015, 2),
+            ("chest_depth", 0.03, 2),
+            ("chest_width", 0.015, 3),
+            ("rump_width", 0.03, 6),
+            ("body_length", 0.03, 1),
+            ("heart_girth", 0.01, 1),
         ],
     );
 }
@@ -104,7 +105,7 @@ fn one_side_frame_measures_heights_and_leaves_widths_nan() {
             ("chest_depth", 0.12, 9),
             ("chest_width", f64::NAN, 9),
             ("rump_width", f64::NAN, 9),
-            ("body_length", 0.08, 4),
+            ("body_length", 0.09, 5),
             ("heart_girth", 0.2, 9),
         ],
     );

@@ -27,8 +27,7 @@
 
 use super::axis::{principal, Principal};
 use super::profile::{
-    cap_top, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
-    Column, Sz,
+    cap_top, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns, Column, Sz,
 };
 use super::section::{convex_hull, coverage, mirror_completed, smooth_perimeter};
 use super::{
@@ -534,7 +533,8 @@ pub fn measure_points(
                 .fold(f64::NEG_INFINITY, f64::max)
         };
         let ahead = |i: usize| i >= lag && i < reach.len() && reach[i] - below_max(i) > jump;
-        let neck_at = (lag..reach.len()).find(|&i| ahead(i) && (ahead(i + 1) || i + 1 == reach.len()));
+        let neck_at =
+            (lag..reach.len()).find(|&i| ahead(i) && (ahead(i + 1) || i + 1 == reach.len()));
         // The chest's front ends below the neck's first bands: those already clearly
         // ahead of the chest below, and one more (it may hold a few neck points).
         let chest_front = match neck_at {
