@@ -11,6 +11,7 @@
 //! (lowest point z = 0). [`add_animal`] returns the animal's [`Body`]: its primitives,
 //! frame and landmarks, from which [`super::truth`] measures it.
 
+use super::gait::Foot;
 use super::rng::{mix, SplitMix64};
 use super::scene::{Label, Scene};
 use super::shapes::{rot_y, rot_z, Shape, Vec3};
@@ -564,6 +565,27 @@ pub fn add_styled_animal(
     style: &AnimalStyle,
     placement: &Placement,
 ) -> Body {
+    add_posed_animal(
+        scene,
+        species,
+        dims,
+        style,
+        placement,
+        &[Foot::default(); 4],
+    )
+}
+
+/// [`add_styled_animal`] with each foot (in [`super::gait::LEGS`] order) moved from
+/// under its hip by `feet` (a step of a [`super::gait::Gait`]); the leg runs straight
+/// from the hip to the foot. Feet at their default stand the animal still.
+pub fn add_posed_animal(
+    scene: &mut Scene,
+    species: Species,
+    dims: &AnimalDims,
+    style: &AnimalStyle,
+    placement: &Placement,
+    feet: &[Foot; 4],
+) -> Body {
     use proportions::*;
     let turn = rot_z(placement.yaw_deg);
     let origin = Vec3::new(placement.x, placement.y, 0.0);
@@ -646,12 +668,18 @@ pub fn add_styled_animal(
     }
 
     let r = dims.leg_radius;
+    let mut foot = feet.iter();
     for x in [FRONT_LEG_X * l, HIND_LEG_X * l] {
         for side in [1.0, -1.0] {
             let y = side * (0.5 * w - 1.6 * r);
+            let f = foot.next().copied().unwrap_or_default();
             scene.add(
                 Shape::Capsule {
-                    a: to_barn(Vec3::new(x, y + side * dims.leg_spread, r)),
+                    a: to_barn(Vec3::new(
+                        x + f.forward_m,
+                        y + side * dims.leg_spread,
+                        r + f.lift_m,
+                    )),
                     b: to_barn(Vec3::new(x, y, zc)),
                     radius: r,
                 },

@@ -11,6 +11,7 @@
 //! so two offline runs with the same parameters write identical bytes.
 
 use super::barn::{AnimalDims, AnimalStyle, Clutter, Placement, Species, Trunk};
+use super::gait::Gait;
 use super::mesh_animal::MeshAnimal;
 use super::model::{CameraModel, Pose};
 use super::sensor::SensorModel;
@@ -83,6 +84,10 @@ pub fn info() -> NodeInfo {
             p("animal.mesh", V::String(String::new()), "a PLY or OBJ mesh rendered as the animal instead of the generated one, with its sidecar NAME.animal.yaml (body frame, landmarks, trunk parts; see camera::mesh_animal); animal.scale and animal.variation stretch it, animal.build and the trunk, head-yaw and leg postures do not apply"),
             p("animal.leg_spread", V::Double(0.0), "posture: feet this much farther apart than under the body, each side, m (>= 0)"),
             p("animal.speed_mps", V::Double(0.0), "walking speed along the heading, m/s; frame i at i / rate_hz s (0: standing)"),
+            p("animal.gait", V::String("none".into()), "how the legs move while the animal walks: none (they stay as standing) or walk (lateral-sequence walk: feet planted in stance, swung forward and lifted; see camera::gait)"),
+            p("animal.stride_m", V::Double(0.0), "walk: distance travelled in one cycle of a leg, m (0: the withers height)"),
+            p("animal.duty_factor", V::Double(0.65), "walk: share of the stride a foot is on the floor, in (0, 1)"),
+            p("animal.foot_lift_m", V::Double(0.0), "walk: highest lift of a swinging foot, m (0: 8 % of the withers height)"),
             p("animal.seed", V::Integer(-1), "seed of the individual variation (-1: the seed parameter's value), so several cameras with their own noise seeds see one animal"),
             p("scene.layout", V::String("barn".into()), "barn (the barn with the animal) or calibration (spheres r 0.15 m and 0.3 m cubes at 1.5-3.0 m from the default camera, no animal, no truth)"),
             p("scene.clutter", V::StringArray(Vec::new()), "other things in the barn: any of second_animal, person, feed_bin, gate, bale"),
@@ -448,6 +453,38 @@ pub fn sim_config(params: &Params) -> Result<SimConfig, ParamError> {
                 ParamValue::StringArray(params.strings("scene.clutter").unwrap_or(&[]).to_vec()),
             )
         })?;
+    let gait = match params.string("animal.gait")? {
+        "none" => None,
+        "walk" => {
+            let mut gait = Gait::walk(&dims);
+            let stride = non_negative(params, "animal.stride_m")?;
+            if stride > 0.0 {
+                gait.stride_m = stride;
+            }
+            let lift = non_negative(params, "animal.foot_lift_m")?;
+            if lift > 0.0 {
+                gait.foot_lift_m = lift;
+            }
+            gait.duty_factor = finite(params, "animal.duty_factor")?;
+            gait.validate()
+                .map_err(|e| invalid("animal.duty_factor", e, gait.duty_factor))?;
+            if mesh.is_some() {
+                return Err(invalid(
+                    "animal.gait",
+                    "must be none with animal.mesh (a mesh animal's legs do not move)",
+                    "'walk'",
+                ));
+            }
+            Some(gait)
+        }
+        other => {
+            return Err(invalid(
+                "animal.gait",
+                "must be none or walk",
+                format!("'{other}'"),
+            ))
+        }
+    };
     Ok(SimConfig {
         camera,
         pose,
@@ -458,6 +495,7 @@ pub fn sim_config(params: &Params) -> Result<SimConfig, ParamError> {
         mesh,
         placement,
         speed_mps: finite(params, "animal.speed_mps")?,
+        gait,
         rate_hz: positive(params, "rate_hz")?,
         clutter,
         calibration,
@@ -712,6 +750,26 @@ mod tests {
         let before = Clock::Wall.stamp(0);
         let c = dds.next_cloud().expect("renders").expect("endless");
         assert!(c.stamp_ns >= before && c.stamp_ns <= Clock::Wall.stamp(0));
+    }
+
+    #[test]
+    fn the_walk_is_a_parameter_set() {
+        let e = error(&[("animal.gait", "trot")], false);
+        assert!(e.contains("'animal.gait'"), "{e}");
+        for (name, value) in [
+            ("animal.duty_factor", "1.0"),
+            ("animal.stride_m", "-1.0"),
+            ("animal.foot_lift_m", "-0.1"),
+        ] {
+            let e = error(&[("animal.gait", "walk"), (name, value)], false);
+            assert!(e.contains(&format!("'{name}'")), "{name}: {e}");
+        }
+        let p = params(&[("animal.gait", "walk"), ("animal.stride_m", "1.2")]).expect("resolves");
+        let config = sim_config(&p).expect("builds");
+        let gait = config.gait.expect("a walk");
+        assert_eq!((gait.stride_m, gait.duty_factor), (1.2, 0.65));
+        assert!((gait.foot_lift_m - 0.08 * config.dims.withers_height).abs() < 1e-12);
+        assert_eq!(sim_config(&params(&[]).expect("resolves")).expect("builds").gait, None);
     }
 
     #[test]

@@ -12,6 +12,8 @@
 //!   readers, placed in a scene as [`Shape::Mesh`];
 //! - [`mesh_animal`]: an animal from a PLY/OBJ mesh and a sidecar of landmarks and
 //!   trunk parts;
+//! - [`gait`]: the walk (lateral sequence, stance and swing) that moves the legs of a
+//!   walking animal;
 //! - [`scene`]: labelled primitives and the nearest-hit ray caster;
 //! - [`barn`]: the barn (floor, back wall, stall bars) and an animal (three-ellipsoid
 //!   trunk, neck, head, legs) sized by species;
@@ -27,6 +29,7 @@
 
 pub mod barn;
 pub mod driver;
+pub mod gait;
 pub mod loft;
 pub mod mesh;
 pub mod mesh_animal;

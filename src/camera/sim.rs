@@ -2,9 +2,10 @@
 //! producing frame after frame.
 
 use super::barn::{
-    add_barn, add_clutter, barn_with_styled_animal, AnimalDims, AnimalStyle, Clutter, Placement,
+    add_barn, add_clutter, add_posed_animal, AnimalDims, AnimalStyle, Clutter, Placement,
     Species,
 };
+use super::gait::{Foot, Gait};
 use super::mesh_animal::{add_mesh_animal, MeshAnimal};
 use super::model::{CameraModel, Pose};
 use super::render::{Frame, Renderer};
@@ -38,6 +39,9 @@ pub struct SimConfig {
     pub placement: Placement,
     /// Walking speed along its heading, m/s (0: standing still).
     pub speed_mps: f64,
+    /// How the legs move while the animal walks (`None`: they stay as standing, the
+    /// animal glides; a mesh animal's legs never move). Unused at speed 0.
+    pub gait: Option<Gait>,
     /// Frame rate, Hz: frame `i` is at time `i / rate_hz`.
     pub rate_hz: f64,
     /// Other things in the barn.
@@ -61,6 +65,7 @@ impl SimConfig {
             mesh: None,
             placement: Placement::default(),
             speed_mps: 0.0,
+            gait: None,
             rate_hz: 25.0,
             clutter: Vec::new(),
             calibration: false,
@@ -93,7 +98,7 @@ impl Simulator {
         if config.calibration {
             return Simulator::with_scene(config, super::barn::calibration_scene());
         }
-        let (scene, body) = barn_scene_at(&config, &config.placement);
+        let (scene, body) = barn_scene_at(&config, &config.placement, &[Foot::default(); 4]);
         let mut sim = Simulator::with_scene(config, scene);
         sim.body = Some(body);
         sim
@@ -120,10 +125,29 @@ impl Simulator {
         }
     }
 
+    /// Where the feet are at frame `index` (in [`super::gait::LEGS`] order): the gait's
+    /// step after the distance walked, or under the hips when the animal stands or has
+    /// no gait.
+    pub fn feet_at(&self, index: u64) -> [Foot; 4] {
+        match (&self.config.gait, self.is_moving()) {
+            (Some(gait), true) => {
+                gait.feet(self.config.speed_mps * index as f64 / self.config.rate_hz)
+            }
+            _ => [Foot::default(); 4],
+        }
+    }
+
     /// The scene and the animal at frame `index` (the fixed scene when nothing moves).
     fn scene_at(&self, index: u64) -> std::borrow::Cow<'_, Scene> {
         if self.is_moving() {
-            std::borrow::Cow::Owned(barn_scene_at(&self.config, &self.placement_at(index)).0)
+            std::borrow::Cow::Owned(
+                barn_scene_at(
+                    &self.config,
+                    &self.placement_at(index),
+                    &self.feet_at(index),
+                )
+                .0,
+            )
         } else {
             std::borrow::Cow::Borrowed(&self.scene)
         }
@@ -149,7 +173,8 @@ impl Simulator {
     pub fn truth(&self, index: u64) -> Option<Result<Truth, TruthError>> {
         self.body.as_ref()?;
         if self.is_moving() {
-            let (scene, body) = barn_scene_at(&self.config, &self.placement_at(index));
+            let (scene, body) =
+                barn_scene_at(&self.config, &self.placement_at(index), &self.feet_at(index));
             Some(truth::measure(&scene, &body))
         } else {
             self.body.as_ref().map(|b| truth::measure(&self.scene, b))
@@ -175,9 +200,9 @@ impl Simulator {
     }
 }
 
-/// The barn with the configured animal at `placement`, then the clutter (the measured
-/// animal's primitives come before any clutter's).
-fn barn_scene_at(config: &SimConfig, placement: &Placement) -> (Scene, Body) {
+/// The barn with the configured animal at `placement` with its feet at `feet`, then the
+/// clutter (the measured animal's primitives come before any clutter's).
+fn barn_scene_at(config: &SimConfig, placement: &Placement, feet: &[Foot; 4]) -> (Scene, Body) {
     let (mut scene, body) = match &config.mesh {
         Some(animal) => {
             let mut scene = Scene::new();
@@ -185,7 +210,19 @@ fn barn_scene_at(config: &SimConfig, placement: &Placement) -> (Scene, Body) {
             let body = add_mesh_animal(&mut scene, config.species, animal, placement);
             (scene, body)
         }
-        None => barn_with_styled_animal(config.species, &config.dims, &config.style, placement),
+        None => {
+            let mut scene = Scene::new();
+            add_barn(&mut scene);
+            let body = add_posed_animal(
+                &mut scene,
+                config.species,
+                &config.dims,
+                &config.style,
+                placement,
+                feet,
+            );
+            (scene, body)
+        }
     };
     for c in &config.clutter {
         add_clutter(&mut scene, *c, config.species, &config.dims);
@@ -197,6 +234,7 @@ fn barn_scene_at(config: &SimConfig, placement: &Placement) -> (Scene, Body) {
 mod tests {
     use super::*;
     use crate::camera::scene::Label;
+    use crate::camera::shapes::Shape;
 
     #[test]
     fn frames_depend_on_seed_and_index_only() {
@@ -242,6 +280,59 @@ mod tests {
         still.sensor = SensorModel::ideal(8.0);
         let ideal = Simulator::new(still);
         assert_ne!(bits(ideal.frame(0)), bits(ideal.frame(5)));
+    }
+
+    #[test]
+    fn a_walking_gait_swings_the_legs_and_keeps_the_trunk_truth() {
+        let mut config = SimConfig::new(Species::Cattle);
+        config.speed_mps = 1.0;
+        config.rate_hz = 10.0;
+        config.placement.x = -1.0;
+        let gliding = Simulator::new(config.clone());
+        config.gait = Some(Gait::walk(&config.dims));
+        let walking = Simulator::new(config.clone());
+        assert_eq!(gliding.feet_at(3), [Foot::default(); 4]);
+        let legs = |sim: &Simulator, i: u64| -> Vec<Shape> {
+            sim.scene_at(i)
+                .objects()
+                .iter()
+                .filter(|o| o.label == Label::Leg)
+                .map(|o| o.shape.clone())
+                .collect()
+        };
+        for i in [0, 3, 7] {
+            let feet = walking.feet_at(i);
+            assert!(feet.iter().any(|f| f.forward_m.abs() > 0.05), "frame {i}");
+            assert_ne!(legs(&walking, i), legs(&gliding, i));
+            // The truth is measured on the trunk: the same as the gliding animal's.
+            let a = walking.truth(i).expect("animal").expect("measures");
+            let b = gliding.truth(i).expect("animal").expect("measures");
+            assert_eq!(a, b, "frame {i}");
+        }
+        // Feet on the floor stay put on the barn floor from frame to frame.
+        let foot_x = |sim: &Simulator, i: u64, leg: usize| -> f64 {
+            sim.placement_at(i).x + sim.feet_at(i)[leg].forward_m
+        };
+        let mut planted = 0;
+        for i in 0..20 {
+            for leg in 0..4 {
+                let (a, b) = (walking.feet_at(i)[leg], walking.feet_at(i + 1)[leg]);
+                if a.lift_m == 0.0 && b.lift_m == 0.0 && b.forward_m < a.forward_m {
+                    let slip = foot_x(&walking, i + 1, leg) - foot_x(&walking, i, leg);
+                    assert!(slip.abs() < 1e-9, "leg {leg} slips {slip} at frame {i}");
+                    planted += 1;
+                }
+            }
+        }
+        assert!(planted > 20);
+        // Standing still, the gait changes nothing: the frames are those of no gait.
+        config.speed_mps = 0.0;
+        let still = Simulator::new(config.clone());
+        config.gait = None;
+        let plain = Simulator::new(config);
+        let bits =
+            |f: Frame| -> Vec<u32> { f.points.iter().flatten().map(|v| v.to_bits()).collect() };
+        assert_eq!(bits(still.frame(4)), bits(plain.frame(4)));
     }
 
     #[test]
