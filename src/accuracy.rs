@@ -13,7 +13,17 @@
 //!   was seen;
 //! - `rig`: three cameras (left, right, above) with known poses: each frame filtered in
 //!   its camera frame, moved into the barn frame by the camera's pose, merged, then
-//!   segmented and measured.
+//!   segmented and measured;
+//! - `sequence`: the animal walks past the side camera of `frame` ([`Walk`]: a
+//!   lateral-sequence walk, [`crate::camera::gait`]); each of the frames is filtered and
+//!   segmented, its animal cluster (ground frame) registered frame-to-model by the
+//!   stitcher ([`crate::register::stitch::SequenceStitcher`]), and the finished model
+//!   (voxel grid, MLS) is measured. The truth of a walking animal is that of its trunk,
+//!   which the gait does not move: every dimension is measured on the trunk, so it is
+//!   the truth of the same animal standing (legs under the hips) at the first frame's
+//!   place, in whose ground frame the model is built. The stitched model's distance to
+//!   the true surface ([`surface_distance_stats`]) is to the surface the camera saw:
+//!   trunk, neck and head, and the legs in every pose they took during the walk.
 //!
 //! The animal of case `i` is drawn from `seed` and `i` only: its build (calf to bull,
 //! lamb to ram), individual variation, head pitch and turn, leg spread, place and
@@ -21,7 +31,10 @@
 //! superellipse sections) is chosen by the caller.
 
 use crate::calibrate::{calibrate, CalibrateParams, Targets};
-use crate::camera::barn::{add_styled_animal, AnimalDims, AnimalStyle, Placement, Trunk};
+use crate::camera::barn::{
+    add_posed_animal, add_styled_animal, AnimalDims, AnimalStyle, Placement, Trunk,
+};
+use crate::camera::gait::Gait;
 use crate::camera::model::{CameraModel, Pose};
 use crate::camera::render::Renderer;
 use crate::camera::rng::{mix, SplitMix64};
@@ -35,6 +48,7 @@ use crate::camera::truth::Truth;
 use crate::cloud::Cloud;
 use crate::filter::{Chain, CropParams, RangeCorrection, Stage, StatisticalParams, VoxelParams};
 use crate::measure::{measure, MeasureParams, Measurement};
+use crate::register::stitch::{SequenceParams, SequenceStitcher, ViewOutcome};
 use crate::segment::{clusters_cloud, segment, AxisConstraint, SegmentParams};
 use crate::species::Species;
 use std::fmt;
@@ -46,6 +60,7 @@ use std::time::Instant;
 pub enum Mode {
     Frame,
     Rig,
+    Sequence,
 }
 
 impl FromStr for Mode {
@@ -54,7 +69,8 @@ impl FromStr for Mode {
         match s {
             "frame" => Ok(Mode::Frame),
             "rig" => Ok(Mode::Rig),
-            other => Err(format!("'{other}' is not a mode: frame or rig")),
+            "sequence" => Ok(Mode::Sequence),
+            other => Err(format!("'{other}' is not a mode: frame, rig or sequence")),
         }
     }
 }
@@ -64,6 +80,7 @@ impl fmt::Display for Mode {
         f.write_str(match self {
             Mode::Frame => "frame",
             Mode::Rig => "rig",
+            Mode::Sequence => "sequence",
         })
     }
 }
@@ -127,6 +144,14 @@ pub fn case_of(species: Species, trunk: Trunk, seed: u64, index: u64) -> Case {
 pub fn cameras(mode: Mode, withers_height: f64) -> Vec<Pose> {
     let k = withers_height / 1.4;
     match mode {
+        // Above the back, looking down across the race: the top of the back and the
+        // near side are seen as the animal walks by.
+        Mode::Sequence => vec![Pose::from_yaw_pitch_roll(
+            Vec3::new(0.0, -2.6 * k, 2.3 * k),
+            90.0,
+            28.0,
+            0.0,
+        )],
         Mode::Frame => vec![Pose::from_yaw_pitch_roll(
             Vec3::new(0.0, -3.0 * k, 1.2 * k),
             90.0,
@@ -237,6 +262,9 @@ pub fn run_with(
     params: &MeasureParams,
     range: &RangeSetup,
 ) -> Result<Outcome, String> {
+    if mode == Mode::Sequence {
+        return run_sequence(case, &Walk::of(case), params, range).map(|s| s.outcome);
+    }
     let poses = cameras(mode, case.dims.withers_height);
     let mut scene = Scene::new();
     scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
@@ -268,12 +296,12 @@ pub fn run_with(
         }
         let filtered = stages.apply(&raw).map_err(|e| e.to_string())?;
         match mode {
-            Mode::Frame => single = Some(filtered),
+            Mode::Frame | Mode::Sequence => single = Some(filtered),
             Mode::Rig => merged.extend(to_barn(&filtered, pose)),
         }
     }
     let (input, seg_params) = match mode {
-        Mode::Frame => (single.ok_or("no frame")?, SegmentParams::default()),
+        Mode::Frame | Mode::Sequence => (single.ok_or("no frame")?, SegmentParams::default()),
         Mode::Rig => {
             let mut p = SegmentParams::default();
             p.ground.constraint = AxisConstraint::Along {
@@ -286,7 +314,7 @@ pub fn run_with(
     let seg = segment(&input, &seg_params).map_err(|e| e.to_string())?;
     let animal: Vec<[f32; 3]> = match mode {
         // The segmenter's own ground frame (from the camera).
-        Mode::Frame => {
+        Mode::Frame | Mode::Sequence => {
             let clusters = clusters_cloud(&input, &seg, "ground").map_err(|e| e.to_string())?;
             let labels = clusters
                 .field("label")
@@ -318,6 +346,307 @@ pub fn run_with(
         measured,
         animal,
         measure_ms,
+    })
+}
+
+/// How the animal of `sequence` mode walks past the camera.
+///
+/// | field | [`Walk::of`] | meaning |
+/// |---|---|---|
+/// | `frames` | 15 | frames of the walk, one view each (the stitcher's `views`) |
+/// | `rate_hz` | 25 | frame rate (the O3D303's) |
+/// | `speed_mps` | 1.0 x withers height / 1.4 m (cattle about 1 m/s, sheep 0.5) | walking speed along the heading |
+/// | `gait` | [`Gait::walk`] | the legs' motion |
+///
+/// The walk is centred on the case's placement: the animal passes the camera half way.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Walk {
+    pub frames: usize,
+    pub rate_hz: f64,
+    pub speed_mps: f64,
+    pub gait: Gait,
+}
+
+impl Walk {
+    /// The walk of a case (see the table).
+    pub fn of(case: &Case) -> Walk {
+        Walk {
+            frames: 15,
+            rate_hz: 25.0,
+            speed_mps: case.dims.withers_height / 1.4,
+            gait: Gait::walk(&case.dims),
+        }
+    }
+
+    /// Distance walked at frame `i` from the start, m.
+    fn distance(&self, i: usize) -> f64 {
+        self.speed_mps * i as f64 / self.rate_hz
+    }
+
+    /// Where the animal is at frame `i` of the walk centred on `centre`.
+    pub fn placement(&self, centre: &Placement, i: usize) -> Placement {
+        let half = 0.5 * self.distance(self.frames.saturating_sub(1));
+        let along = self.distance(i) - half;
+        let (s, c) = crate::camera::shapes::sin_cos_deg(centre.yaw_deg);
+        Placement {
+            x: centre.x + along * c,
+            y: centre.y + along * s,
+            yaw_deg: centre.yaw_deg,
+        }
+    }
+}
+
+/// The distances of points to a true surface: the union of `shapes` (its signed
+/// distance is the smallest of theirs; a point inside the union is as far from the
+/// surface as that says, exact for the capsules and planes, to first order for the
+/// ellipsoids: see [`Shape::distance`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceStats {
+    /// Finite points measured.
+    pub points: usize,
+    /// Root mean square distance, m.
+    pub rms_m: f64,
+    /// 95th percentile of the distances, m.
+    pub p95_m: f64,
+    /// Largest distance, m.
+    pub max_m: f64,
+}
+
+/// [`SurfaceStats`] of `points` (barn frame) against the union of `shapes`; `None`
+/// without a finite point or a shape.
+pub fn surface_distance_stats(points: &[[f32; 3]], shapes: &[Shape]) -> Option<SurfaceStats> {
+    if shapes.is_empty() {
+        return None;
+    }
+    let mut d: Vec<f64> = points
+        .iter()
+        .filter(|p| p.iter().all(|v| v.is_finite()))
+        .map(|p| {
+            let q = Vec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+            shapes
+                .iter()
+                .map(|s| s.distance(&q))
+                .fold(f64::INFINITY, f64::min)
+                .abs()
+        })
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    let rms_m = (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt();
+    d.sort_by(f64::total_cmp);
+    let rank = ((0.95 * d.len() as f64).ceil() as usize).clamp(1, d.len()) - 1;
+    Some(SurfaceStats {
+        points: d.len(),
+        rms_m,
+        p95_m: d[rank],
+        max_m: d[d.len() - 1],
+    })
+}
+
+/// A finished `sequence` case: the measured model, its distance to the true surface,
+/// and what the stitcher did.
+#[derive(Debug, Clone)]
+pub struct SequenceOutcome {
+    /// `animal` is the stitched model (ground frame of the first view).
+    pub outcome: Outcome,
+    pub surface: SurfaceStats,
+    /// The first view alone (the filtered animal cluster) against the first frame's
+    /// animal: what one frame gives before any stitching.
+    pub first_view: SurfaceStats,
+    /// Largest error of a merged view's registration, m: where it put the trunk's
+    /// centre against where that point truly is in the model's frame.
+    pub worst_registration_m: f64,
+    /// Views merged into the model, and left out (their registration failed).
+    pub views: usize,
+    pub skipped: usize,
+    /// Time of the registrations and merges (the stitcher alone), milliseconds.
+    pub stitch_ms: f64,
+}
+
+/// Renders the walk of `case` past the side camera, filters and segments every frame,
+/// stitches the animal clusters frame-to-model and measures the model (see the module
+/// documentation for the truth).
+pub fn run_sequence(
+    case: &Case,
+    walk: &Walk,
+    params: &MeasureParams,
+    range: &RangeSetup,
+) -> Result<SequenceOutcome, String> {
+    if walk.frames < 2 {
+        return Err(format!(
+            "a walk needs at least 2 frames, got {}",
+            walk.frames
+        ));
+    }
+    if !(walk.rate_hz.is_finite() && walk.rate_hz > 0.0 && walk.speed_mps.is_finite()) {
+        return Err(format!(
+            "a walk needs a rate > 0 and a finite speed, got {} Hz and {} m/s",
+            walk.rate_hz, walk.speed_mps
+        ));
+    }
+    walk.gait.validate()?;
+    let pose = cameras(Mode::Sequence, case.dims.withers_height)[0];
+    let renderer = Renderer::new(CameraModel::o3d303());
+    let mut sensor = SensorModel::default();
+    if let Some(scale) = range.range_scale {
+        sensor.range_scale = scale;
+    }
+    let max_range =
+        (pose.position.y.abs().max(pose.position.z) + 0.6 * case.dims.withers_height) as f32;
+    let mut stages = chain(max_range);
+    if let Some(c) = &range.correction {
+        stages.stages.insert(0, Stage::RangeCorrection(c.clone()));
+    }
+    let mut stitcher = SequenceStitcher::new(SequenceParams {
+        views: walk.frames,
+        ..SequenceParams::default()
+    })
+    .map_err(|e| e.to_string())?;
+    let first = walk.placement(&case.placement, 0);
+    let mut truth = None;
+    // The surface seen: the first frame's animal, and every frame's legs moved into the
+    // first frame's place (the model is built in the first view's frame).
+    let mut surface: Vec<Shape> = Vec::new();
+    let mut barn_from_model = None;
+    let mut model = None;
+    let mut stitch_ms = 0.0;
+    let mut first_view = None;
+    let mut worst_registration_m: f64 = 0.0;
+    let camera_to_ground = |seg_pose: &nalgebra::Isometry3<f64>, barn: &Vec3| {
+        let c = pose.to_camera(barn);
+        seg_pose * nalgebra::Point3::new(c.x, c.y, c.z)
+    };
+    let mut model_ground = None;
+    for i in 0..walk.frames {
+        let placement = walk.placement(&case.placement, i);
+        let feet = walk.gait.feet(walk.distance(i));
+        let mut scene = Scene::new();
+        scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
+        let body = add_posed_animal(
+            &mut scene,
+            case.species,
+            &case.dims,
+            &case.style,
+            &placement,
+            &feet,
+        );
+        // The same animal at the first frame's place, for the truth and the surface.
+        let mut at_first = Scene::new();
+        let body_first = add_posed_animal(
+            &mut at_first,
+            case.species,
+            &case.dims,
+            &case.style,
+            &first,
+            &feet,
+        );
+        if i == 0 {
+            truth = Some(truth::measure(&scene, &body).map_err(|e| e.to_string())?);
+        }
+        for &k in &body_first.parts {
+            let o = &at_first.objects()[k];
+            if i == 0 || o.label == Label::Leg {
+                surface.push(o.shape.clone());
+            }
+        }
+        let raw = renderer
+            .render(&scene, &pose, &sensor, mix(case.noise_seed, i as u64))
+            .into_cloud()
+            .map_err(|e| e.to_string())?;
+        let filtered = stages.apply(&raw).map_err(|e| e.to_string())?;
+        let seg = segment(&filtered, &SegmentParams::default()).map_err(|e| e.to_string())?;
+        let clusters = clusters_cloud(&filtered, &seg, "ground").map_err(|e| e.to_string())?;
+        let labels = clusters
+            .field("label")
+            .map(|f| f.to_u32_vec())
+            .ok_or("no label field")?;
+        let animal: Vec<[f32; 3]> = clusters
+            .points()
+            .iter()
+            .zip(&labels)
+            .filter(|(_, l)| **l == 0)
+            .map(|(p, _)| *p)
+            .collect();
+        // The trunk's centre at this frame, and the same body point at the first frame.
+        // (The body frame's origin is on the floor under the trunk's centre.)
+        let centre_at = |p: &Placement| Vec3::new(p.x, p.y, case.dims.torso_center_height());
+        if i == 0 {
+            barn_from_model = Some(seg.ground_from_camera.inverse());
+            model_ground = Some(seg.ground_from_camera);
+            let in_barn: Vec<[f32; 3]> = animal
+                .iter()
+                .map(|p| {
+                    let c = seg.ground_from_camera.inverse()
+                        * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                    let q = pose.to_barn(&c.coords);
+                    [q.x as f32, q.y as f32, q.z as f32]
+                })
+                .collect();
+            let shapes: Vec<Shape> = body
+                .parts
+                .iter()
+                .map(|&k| scene.objects()[k].shape.clone())
+                .collect();
+            first_view = surface_distance_stats(&in_barn, &shapes);
+        }
+        let t0 = Instant::now();
+        let (outcome, done) = stitcher.add_view(&animal).map_err(|e| e.to_string())?;
+        stitch_ms += t0.elapsed().as_secs_f64() * 1e3;
+        if let (
+            ViewOutcome::Merged {
+                model_from_view, ..
+            },
+            Some(g0),
+        ) = (&outcome, &model_ground)
+        {
+            let here = camera_to_ground(&seg.ground_from_camera, &centre_at(&placement));
+            let truly = camera_to_ground(g0, &centre_at(&first));
+            worst_registration_m =
+                worst_registration_m.max((model_from_view * here - truly).norm());
+        }
+        if done.is_some() {
+            model = done;
+            break;
+        }
+    }
+    let t0 = Instant::now();
+    if model.is_none() {
+        model = stitcher.finish().map_err(|e| e.to_string())?;
+    }
+    stitch_ms += t0.elapsed().as_secs_f64() * 1e3;
+    let model = model.ok_or("no view of the animal: nothing was stitched")?;
+    let truth = truth.ok_or("no frame")?;
+    let camera_from_ground = barn_from_model.ok_or("no frame")?;
+    let in_barn: Vec<[f32; 3]> = model
+        .points
+        .iter()
+        .map(|p| {
+            let c = camera_from_ground
+                * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+            let q = pose.to_barn(&c.coords);
+            [q.x as f32, q.y as f32, q.z as f32]
+        })
+        .collect();
+    let surface_stats =
+        surface_distance_stats(&in_barn, &surface).ok_or("the stitched model is empty")?;
+    let t0 = Instant::now();
+    let measured = measure(&model.points, case.species, params).map_err(|e| e.to_string());
+    let measure_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(SequenceOutcome {
+        outcome: Outcome {
+            case: case.clone(),
+            truth,
+            measured,
+            animal: model.points.clone(),
+            measure_ms,
+        },
+        surface: surface_stats,
+        first_view: first_view.ok_or("the first view is empty")?,
+        worst_registration_m,
+        views: model.views,
+        skipped: model.skipped,
+        stitch_ms,
     })
 }
 

@@ -1,11 +1,14 @@
 //! `accuracy`: the measurer against the simulator's exact truth.
 //!
-//! `accuracy --cattle N --sheep M --seed S [--mode frame|rig] [--verbose]
+//! `accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ]] [--verbose]
 //! [--ros-args -p measure.x:=v ...]` generates N cattle and M sheep (builds, sizes,
 //! postures and noise drawn from S), runs the real chain on each (simulated ToF frames
 //! -> filter -> segmenter -> measurer, in process; see `livestock_perception::accuracy`)
 //! and prints, per dimension, the mean and maximum relative error against the truth, the
 //! bias, how many animals it was not measured on, and the measurement time per animal.
+//! `--mode sequence` (the animal walks past one side camera, `--frames N` views
+//! stitched by ICP) adds the stitched model's RMS and 95th-percentile distance to the
+//! true surface.
 
 use livestock_perception::accuracy::{self, stats, Mode, Outcome, RangeSetup};
 use livestock_perception::camera::barn::Trunk;
@@ -25,9 +28,11 @@ struct Options {
     calibrate: bool,
     trunk: Trunk,
     params: MeasureParams,
+    frames: usize,
+    rate_hz: f64,
 }
 
-const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
+const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
 
 fn options() -> Result<Options, String> {
     let cl = args::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
@@ -41,6 +46,8 @@ fn options() -> Result<Options, String> {
         calibrate: false,
         trunk: Trunk::Ellipsoids,
         params: MeasureParams::default(),
+        frames: 15,
+        rate_hz: 25.0,
     };
     let mut it = cl.args.into_iter();
     while let Some(a) = it.next() {
@@ -53,8 +60,23 @@ fn options() -> Result<Options, String> {
             "--cattle" => o.cattle = number(value("a count")?)?,
             "--sheep" => o.sheep = number(value("a count")?)?,
             "--seed" => o.seed = number(value("a seed")?)?,
-            "--mode" => o.mode = value("frame or rig")?.parse()?,
+            "--mode" => o.mode = value("frame, rig or sequence")?.parse()?,
+            "--frames" => {
+                o.frames = number(value("a count")?)?
+                    .try_into()
+                    .ok()
+                    .filter(|n| *n >= 2)
+                    .ok_or(format!("{a} must be at least 2"))?
+            }
             "--verbose" | "-v" => o.verbose = true,
+            "--rate" => {
+                let v = value("a frame rate, Hz")?;
+                o.rate_hz = v
+                    .parse()
+                    .ok()
+                    .filter(|f: &f64| f.is_finite() && *f > 0.0)
+                    .ok_or(format!("--rate: '{v}' is not a positive number"))?;
+            }
             "--range-scale" => {
                 let v = value("a factor")?;
                 let f: f64 = v
@@ -112,10 +134,39 @@ fn main() -> ExitCode {
         }
     }
     let mut outcomes: Vec<Outcome> = Vec::new();
+    let mut surfaces: Vec<accuracy::SequenceOutcome> = Vec::new();
     for (species, n) in [(Species::Cattle, o.cattle), (Species::Sheep, o.sheep)] {
         for i in 0..n {
             let case = accuracy::case_of(species, o.trunk, o.seed, i);
-            match accuracy::run_with(&case, o.mode, &o.params, &o.range) {
+            let result = if o.mode == Mode::Sequence {
+                let walk = accuracy::Walk {
+                    frames: o.frames,
+                    rate_hz: o.rate_hz,
+                    ..accuracy::Walk::of(&case)
+                };
+                accuracy::run_sequence(&case, &walk, &o.params, &o.range).map(|s| {
+                    let out = s.outcome.clone();
+                    if o.verbose {
+                        println!(
+                            "{species} {i}: {} views merged, {} skipped, worst registration {:.1} mm; model {} points, {:.1} mm RMS, {:.1} mm p95 to the surface (first view alone {:.1}, {:.1}); stitching {:.0} ms",
+                            s.views,
+                            s.skipped,
+                            s.worst_registration_m * 1e3,
+                            s.surface.points,
+                            s.surface.rms_m * 1e3,
+                            s.surface.p95_m * 1e3,
+                            s.first_view.rms_m * 1e3,
+                            s.first_view.p95_m * 1e3,
+                            s.stitch_ms
+                        );
+                    }
+                    surfaces.push(s);
+                    out
+                })
+            } else {
+                accuracy::run_with(&case, o.mode, &o.params, &o.range)
+            };
+            match result {
                 Ok(out) => {
                     if o.verbose {
                         print_case(i, &out);
@@ -168,6 +219,44 @@ fn main() -> ExitCode {
                 d.missing
             );
         }
+    }
+    if !surfaces.is_empty() {
+        let quantile = |mut v: Vec<f64>, q: f64| {
+            v.sort_by(f64::total_cmp);
+            v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+        };
+        let rms: Vec<f64> = surfaces.iter().map(|s| s.surface.rms_m * 1e3).collect();
+        let p95: Vec<f64> = surfaces.iter().map(|s| s.surface.p95_m * 1e3).collect();
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let first_rms: Vec<f64> = surfaces.iter().map(|s| s.first_view.rms_m * 1e3).collect();
+        let first_p95: Vec<f64> = surfaces.iter().map(|s| s.first_view.p95_m * 1e3).collect();
+        let worst: Vec<f64> = surfaces
+            .iter()
+            .map(|s| s.worst_registration_m * 1e3)
+            .collect();
+        println!(
+            "first view alone to the true surface (mm): RMS mean {:.1}, 95th percentile mean {:.1}; worst registration of a view (trunk centre) mean {:.1} mm, max {:.1} mm",
+            mean(&first_rms),
+            mean(&first_p95),
+            mean(&worst),
+            quantile(worst.clone(), 1.0)
+        );
+        let views: usize = surfaces.iter().map(|s| s.views).sum();
+        let skipped: usize = surfaces.iter().map(|s| s.skipped).sum();
+        let stitch: Vec<f64> = surfaces.iter().map(|s| s.stitch_ms).collect();
+        println!(
+            "\nstitched model to the true surface (mm, over {} animals): RMS mean {:.1}, max {:.1}; 95th percentile mean {:.1}, max {:.1}",
+            surfaces.len(),
+            mean(&rms),
+            quantile(rms.clone(), 1.0),
+            mean(&p95),
+            quantile(p95.clone(), 1.0)
+        );
+        println!(
+            "views merged {views}, skipped {skipped}; stitching median {:.0} ms per animal ({} frames)",
+            quantile(stitch, 0.5),
+            o.frames
+        );
     }
     let mut ms: Vec<f64> = outcomes.iter().map(|x| x.measure_ms).collect();
     ms.sort_by(f64::total_cmp);

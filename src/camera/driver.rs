@@ -769,7 +769,12 @@ mod tests {
         let gait = config.gait.expect("a walk");
         assert_eq!((gait.stride_m, gait.duty_factor), (1.2, 0.65));
         assert!((gait.foot_lift_m - 0.08 * config.dims.withers_height).abs() < 1e-12);
-        assert_eq!(sim_config(&params(&[]).expect("resolves")).expect("builds").gait, None);
+        assert_eq!(
+            sim_config(&params(&[]).expect("resolves"))
+                .expect("builds")
+                .gait,
+            None
+        );
     }
 
     #[test]

@@ -74,7 +74,10 @@ impl Gait {
             ));
         }
         if !(self.foot_lift_m.is_finite() && self.foot_lift_m >= 0.0) {
-            return Err(format!("foot lift must be >= 0 m, got {}", self.foot_lift_m));
+            return Err(format!(
+                "foot lift must be >= 0 m, got {}",
+                self.foot_lift_m
+            ));
         }
         Ok(())
     }
@@ -135,7 +138,11 @@ mod tests {
                 let d = start + g.duty_factor * g.stride_m * f64::from(k) / 20.0 * 0.999;
                 let f = g.feet(d)[leg];
                 assert_eq!(f.lift_m, 0.0, "{} at {d}", LEGS[leg]);
-                assert!((d + f.forward_m - ground).abs() < 1e-9, "{} slips", LEGS[leg]);
+                assert!(
+                    (d + f.forward_m - ground).abs() < 1e-9,
+                    "{} slips",
+                    LEGS[leg]
+                );
             }
         }
     }

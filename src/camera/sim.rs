@@ -2,8 +2,7 @@
 //! producing frame after frame.
 
 use super::barn::{
-    add_barn, add_clutter, add_posed_animal, AnimalDims, AnimalStyle, Clutter, Placement,
-    Species,
+    add_barn, add_clutter, add_posed_animal, AnimalDims, AnimalStyle, Clutter, Placement, Species,
 };
 use super::gait::{Foot, Gait};
 use super::mesh_animal::{add_mesh_animal, MeshAnimal};
@@ -173,8 +172,11 @@ impl Simulator {
     pub fn truth(&self, index: u64) -> Option<Result<Truth, TruthError>> {
         self.body.as_ref()?;
         if self.is_moving() {
-            let (scene, body) =
-                barn_scene_at(&self.config, &self.placement_at(index), &self.feet_at(index));
+            let (scene, body) = barn_scene_at(
+                &self.config,
+                &self.placement_at(index),
+                &self.feet_at(index),
+            );
             Some(truth::measure(&scene, &body))
         } else {
             self.body.as_ref().map(|b| truth::measure(&self.scene, b))

@@ -1,5 +1,6 @@
 //! The ICP loop and its three steps (see the module table in [`super`]).
 
+use super::nearest::NearTree;
 use super::{skew, v64, IcpParams, Method, RegisterError, Registration};
 use crate::normals::{self, NormalParams};
 use crate::spatial::PointTree;
@@ -21,6 +22,8 @@ const ABSOLUTE_MSE_M2: f64 = 1e-12;
 pub struct Target {
     points: Vec<[f32; 3]>,
     tree: PointTree,
+    /// The correspondence search (nearest point within the distance).
+    near: NearTree,
     normals: Option<Vec<Vector3<f64>>>,
     covariances: Option<Vec<Matrix3<f64>>>,
 }
@@ -62,9 +65,11 @@ impl Target {
                 covariances = Some(plane_covariances(&points, &tree, params.neighbours))
             }
         }
+        let near = NearTree::new(&points);
         Ok(Target {
             points,
             tree,
+            near,
             normals,
             covariances,
         })
@@ -266,10 +271,12 @@ fn correspond(
     pairs: &mut Vec<Pair>,
 ) {
     pairs.clear();
+    // The search is in f32: its bound a hair wider, the f64 distance decides.
+    let bound = (max_sq * (1.0 + 1e-4)) as f32;
     for (i, (p, m)) in src.iter().zip(moved.iter_mut()).enumerate() {
         *m = current.transform_point(&Point3::from(*p)).coords;
         let q = [m.x as f32, m.y as f32, m.z as f32];
-        if let Some((j, _)) = target.tree.nearest_one(&q) {
+        if let Some((j, _)) = target.near.nearest_within(&q, bound) {
             // The distance in f64 (the tree's is of the f32 query).
             let d_sq = (v64(&target.points[j]) - *m).norm_squared();
             if d_sq <= max_sq {
