@@ -7,7 +7,10 @@ use livestock_perception::bag::BagReader;
 use livestock_perception::camera::{Species, Trunk};
 use livestock_perception::classify::classifier::extent;
 use livestock_perception::classify::library::ANIMAL;
-use livestock_perception::classify::scenes::{draw, simulate};
+use livestock_perception::camera::loft::dairy_cow_dims;
+use livestock_perception::camera::mesh_animal::MeshAnimal;
+use livestock_perception::classify::classifier::shape_features;
+use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
 use livestock_perception::classify::{
     signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, VfhParams,
 };
@@ -24,6 +27,9 @@ use std::time::Instant;
 const NORMAL_RADIUS_M: f64 = 0.05;
 /// First seed of the held-out scenes (`confusion`); the shipped library uses seeds below.
 const HELD_OUT_SEED: u64 = 90_000;
+/// The mesh animal of the held-out scenes unless `--mesh` says (relative to the
+/// repository root).
+const DEFAULT_MESH: &str = "tests/data/animals/dairy_cow.ply";
 
 const USAGE: &str = "\
 usage:
@@ -515,6 +521,150 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     Ok(())
 }
 
+
+/// One scene of a run: species, animal family (a trunk family or `mesh`), index.
+struct SceneSpec {
+    species: Species,
+    family: String,
+    index: u64,
+}
+
+/// The scenes of a run: `scenes` per species and trunk family, and `mesh_scenes` cattle
+/// scenes with the mesh animal of `mesh` (when given).
+fn scene_specs(scenes: u64, mesh_scenes: u64, mesh: Option<&MeshAnimal>) -> Vec<SceneSpec> {
+    let mut v = Vec::new();
+    for species in [Species::Cattle, Species::Sheep] {
+        for trunk in Trunk::ALL {
+            for index in 0..scenes {
+                v.push(SceneSpec {
+                    species,
+                    family: trunk.name().to_string(),
+                    index,
+                });
+            }
+        }
+    }
+    if mesh.is_some() {
+        for index in 0..mesh_scenes {
+            v.push(SceneSpec {
+                species: Species::Cattle,
+                family: "mesh".into(),
+                index,
+            });
+        }
+    }
+    v
+}
+
+fn draw_spec(s: &SceneSpec, seed: u64, mesh: Option<&MeshAnimal>) -> SceneDraw {
+    match (s.family.as_str(), mesh) {
+        ("mesh", Some(m)) => draw_mesh(s.species, m, &dairy_cow_dims(), seed, s.index),
+        _ => {
+            let trunk = Trunk::ALL
+                .into_iter()
+                .find(|t| t.name() == s.family)
+                .unwrap_or(Trunk::Ellipsoids);
+            draw(s.species, trunk, seed, s.index)
+        }
+    }
+}
+
+/// The mesh animal of `--mesh` (default: the repository's dairy cow, from the
+/// repository root); `--mesh none`: without.
+fn mesh_of(a: &Args) -> Result<Option<MeshAnimal>> {
+    let path = a
+        .flags
+        .get("--mesh")
+        .map(String::as_str)
+        .unwrap_or(DEFAULT_MESH);
+    if path == "none" {
+        return Ok(None);
+    }
+    let m = MeshAnimal::load(Path::new(path)).with_context(|| {
+        format!("--mesh {path} (run from the repository root, or give --mesh FILE or --mesh none)")
+    })?;
+    Ok(Some(m))
+}
+
+fn dump_cmd(args: &[String]) -> Result<()> {
+    let a = parse(
+        args,
+        &["-o", "--scenes", "--mesh-scenes", "--seed", "--mesh"],
+        &[],
+    )?;
+    let out = a.flags.get("-o").context("dump needs -o FILE")?;
+    let scenes: u64 = a.number("--scenes", 100)?;
+    let mesh_scenes: u64 = a.number("--mesh-scenes", scenes)?;
+    let seed: u64 = a.number("--seed", HELD_OUT_SEED)?;
+    let mesh = mesh_of(&a)?;
+    let mut text = String::from(
+        "frame\tspecies\tfamily\tindex\tlabel\tclass\tpurity\ttrue_species\tpoints\trange_m\tcamera_z\ttop_m\tbottom_m\tlength_m\twidth_m\tdiagonal_m\tsigma0\tsigma1\tsigma2\tnormal_z\tvfh\n",
+    );
+    for (f, s) in scene_specs(scenes, mesh_scenes, mesh.as_ref()).iter().enumerate() {
+        let d = draw_spec(s, seed, mesh.as_ref());
+        let Ok(frame) = simulate(&d) else { continue };
+        let labels = frame
+            .clusters
+            .field("label")
+            .context("label field")?
+            .to_u32_vec();
+        for t in &frame.truth {
+            let points: Vec<[f32; 3]> = frame
+                .clusters
+                .points()
+                .iter()
+                .zip(&labels)
+                .filter(|(_, l)| **l == t.label)
+                .map(|(p, _)| *p)
+                .collect();
+            if points.is_empty() {
+                continue;
+            }
+            let g = shape_features(&points);
+            let n = points.len() as f64;
+            let (cx, cy) = points.iter().fold((0.0, 0.0), |(x, y), p| {
+                (x + f64::from(p[0]) / n, y + f64::from(p[1]) / n)
+            });
+            let range = (cx - f64::from(frame.viewpoint[0])).hypot(cy - f64::from(frame.viewpoint[1]));
+            let sig = if points.len() >= 30 {
+                signature(&points, NORMAL_RADIUS_M, frame.viewpoint)
+                    .map(|v| {
+                        v.0.iter()
+                            .map(|b| format!("{b:.4}"))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    })
+                    .unwrap_or_else(|_| "-".into())
+            } else {
+                "-".into()
+            };
+            text.push_str(&format!(
+                "{f}\t{}\t{}\t{}\t{}\t{}\t{:.3}\t{}\t{}\t{range:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.4}\t{:.4}\t{:.4}\t{:.3}\t{sig}\n",
+                species_name(s.species),
+                s.family,
+                s.index,
+                t.label,
+                t.class,
+                t.purity,
+                t.species.map_or("-", species_name),
+                points.len(),
+                frame.viewpoint[2],
+                g.top_m,
+                g.bottom_m,
+                g.length_m,
+                g.width_m,
+                g.diagonal_m,
+                g.sigma[0],
+                g.sigma[1],
+                g.sigma[2],
+                g.normal_z,
+            ));
+        }
+    }
+    std::fs::write(out, text).with_context(|| format!("writing {out}"))?;
+    Ok(())
+}
+
 fn bench_cmd(args: &[String]) -> Result<()> {
     let a = parse(args, &["--library", "--queries"], &[])?;
     let mut params = ClassifierParams::default();
@@ -564,6 +714,7 @@ fn main() -> ExitCode {
         Some("signature") => signature_cmd(rest),
         Some("confusion") => confusion_cmd(rest),
         Some("bench") => bench_cmd(rest),
+        Some("dump") => dump_cmd(rest),
         Some("--help" | "-h" | "help") => {
             print!("{USAGE}");
             Ok(())

@@ -438,3 +438,93 @@ pub fn signature(
         },
     )?)
 }
+
+/// Cheap geometric features of a cluster (ground frame: z up, ground z = 0), what the
+/// decision uses beside the VFH (which is blind to scale).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ShapeFeatures {
+    /// Highest z, metres.
+    pub top_m: f32,
+    /// Lowest z, metres.
+    pub bottom_m: f32,
+    /// Extent along the cluster's main horizontal axis, metres.
+    pub length_m: f32,
+    /// Extent across it (horizontally), metres.
+    pub width_m: f32,
+    /// Diagonal of the axis-aligned horizontal bounding box, metres.
+    pub diagonal_m: f32,
+    /// Principal standard deviations of the 3-D points, largest first, metres.
+    pub sigma: [f32; 3],
+    /// |z| of the direction of least variance (1: a horizontal plane, 0: a vertical one).
+    pub normal_z: f32,
+}
+
+impl ShapeFeatures {
+    /// Smallest to largest principal standard deviation: near 0 for a plane or a bar.
+    pub fn thickness(&self) -> f32 {
+        self.sigma[2] / self.sigma[0].max(1e-6)
+    }
+    /// Middle to largest: near 0 for a bar or a rail.
+    pub fn breadth(&self) -> f32 {
+        self.sigma[1] / self.sigma[0].max(1e-6)
+    }
+}
+
+/// The [`ShapeFeatures`] of `points` (not empty).
+pub fn shape_features(points: &[[f32; 3]]) -> ShapeFeatures {
+    let n = points.len().max(1) as f64;
+    let mut mean = [0.0f64; 3];
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            mean[a] += f64::from(p[a]);
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= n);
+    let mut c = nalgebra::Matrix3::<f64>::zeros();
+    for p in points {
+        let d = nalgebra::Vector3::new(
+            f64::from(p[0]) - mean[0],
+            f64::from(p[1]) - mean[1],
+            f64::from(p[2]) - mean[2],
+        );
+        c += d * d.transpose();
+    }
+    c /= n;
+    let eig = nalgebra::SymmetricEigen::new(c);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let sigma = order.map(|i| eig.eigenvalues[i].max(0.0).sqrt() as f32);
+    let normal_z = eig.eigenvectors.column(order[2])[2].abs() as f32;
+    // The main horizontal axis from the 2x2 horizontal covariance.
+    let (sxx, sxy, syy) = (c[(0, 0)], c[(0, 1)], c[(1, 1)]);
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (ca, sa) = (angle.cos() as f32, angle.sin() as f32);
+    let (mut ul, mut uh, mut vl, mut vh) = (
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    );
+    for p in points {
+        let u = ca * p[0] + sa * p[1];
+        let v = -sa * p[0] + ca * p[1];
+        ul = ul.min(u);
+        uh = uh.max(u);
+        vl = vl.min(v);
+        vh = vh.max(v);
+    }
+    let (dx, dy) = (hi[0] - lo[0], hi[1] - lo[1]);
+    ShapeFeatures {
+        top_m: hi[2],
+        bottom_m: lo[2],
+        length_m: (uh - ul).max(vh - vl),
+        width_m: (uh - ul).min(vh - vl),
+        diagonal_m: (dx * dx + dy * dy).sqrt(),
+        sigma,
+        normal_z,
+    }
+}

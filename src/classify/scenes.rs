@@ -20,7 +20,9 @@
 
 use crate::accuracy::{case_of, chain, Case};
 use crate::camera::barn::{add_barn_free, add_gate, add_person, add_round_bale};
+use crate::camera::mesh_animal::{add_mesh_animal, MeshAnimal};
 use crate::camera::rng::{mix, SplitMix64};
+use crate::camera::AnimalDims;
 use crate::camera::{
     barn::add_styled_animal, CameraModel, Label, Pose, Renderer, Scene, SensorModel, Shape,
     Species, Trunk, Vec3,
@@ -106,9 +108,37 @@ pub const NEGATIVES: [&str; 8] = [
 
 /// Draws scene `index` of `species` with the `trunk` family from `seed`.
 pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw {
-    // The two trunk families get different animals and scenes.
-    let index = 2 * index + trunk as u64;
-    let case = case_of(species, trunk, seed, index);
+    draw_with(species, trunk, None, seed, index)
+}
+
+/// Draws scene `index` from `seed` with a mesh animal (e.g. `dairy_cow.ply`, see
+/// [`crate::camera::mesh_animal`]) instead of the generated one: its own shape, scaled
+/// 0.85-1.08 and varied (4 %) like the generated builds; the camera, the clutter and the
+/// second animal (a generated one) are drawn as for [`draw`], from other seeds.
+pub fn draw_mesh(
+    species: Species,
+    mesh: &MeshAnimal,
+    base: &AnimalDims,
+    seed: u64,
+    index: u64,
+) -> SceneDraw {
+    draw_with(species, Trunk::Ellipsoids, Some((mesh, base)), seed, index)
+}
+
+fn draw_with(
+    species: Species,
+    trunk: Trunk,
+    mesh: Option<(&MeshAnimal, &AnimalDims)>,
+    seed: u64,
+    index: u64,
+) -> SceneDraw {
+    // The two trunk families (and the mesh animal) get different animals and scenes.
+    let index = if mesh.is_some() {
+        mix(index, 0x3e54)
+    } else {
+        2 * index + trunk as u64
+    };
+    let mut case = case_of(species, trunk, seed, index);
     let mut rng = SplitMix64::new(mix(mix(seed, index), 0xc1a55 + species as u64));
     let mut scene = Scene::new();
     let mut classes: Vec<&'static str> = Vec::new();
@@ -117,13 +147,32 @@ pub fn draw(species: Species, trunk: Trunk, seed: u64, index: u64) -> SceneDraw 
     };
     add_barn_free(&mut scene);
     tag(&scene, &mut classes, "floor");
-    add_styled_animal(
-        &mut scene,
-        species,
-        &case.dims,
-        &case.style,
-        &case.placement,
-    );
+    match mesh {
+        Some((animal, base)) => {
+            let dims = base
+                .scaled(uniform(&mut rng, 0.85, 1.08))
+                .varied(0.04, rng.next_u64());
+            let factors = Vec3::new(
+                dims.body_length / base.body_length,
+                dims.body_width / base.body_width,
+                dims.withers_height / base.withers_height,
+            );
+            // Stretching a loaded mesh only fails on non-finite factors.
+            let animal = animal.stretched(factors).unwrap_or_else(|_| animal.clone());
+            case.build = "mesh";
+            case.dims = dims;
+            add_mesh_animal(&mut scene, species, &animal, &case.placement);
+        }
+        None => {
+            add_styled_animal(
+                &mut scene,
+                species,
+                &case.dims,
+                &case.style,
+                &case.placement,
+            );
+        }
+    }
     tag(&scene, &mut classes, "animal");
     let dims = &case.dims;
     let size = (dims.withers_height / 1.4).max(0.6);
