@@ -29,6 +29,8 @@ const NORMAL_RADIUS_M: f64 = 0.05;
 const HELD_OUT_SEED: u64 = 90_000;
 /// The mesh animal of the held-out scenes unless `--mesh` says (relative to the
 /// repository root).
+/// Frames whose animal cluster has fewer points are reported apart as hardly visible.
+const HARDLY_VISIBLE: usize = 300;
 const DEFAULT_MESH: &str = "tests/data/animals/dairy_cow.ply";
 
 const USAGE: &str = "\
@@ -379,6 +381,8 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             "--search",
             "--max-distance",
             "--size-weight",
+            "--mesh",
+            "--mesh-scenes",
         ],
         &[],
     )?;
@@ -391,10 +395,18 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         (0usize, 0usize, 0usize, 0usize);
     let mut times = Vec::new();
     let mut failures = Vec::new();
-    for species in [Species::Cattle, Species::Sheep] {
-        for trunk in Trunk::ALL {
-            for index in 0..scenes {
-                let d = draw(species, trunk, seed, index);
+    let mesh = mesh_of(&a)?;
+    let mesh_scenes: u64 = a.number("--mesh-scenes", scenes)?;
+    // Frames whose animal is hardly visible: not segmented as a cluster of its own, or
+    // its cluster under HARDLY_VISIBLE points. Counted in every rate, and also shown
+    // apart.
+    let (mut hard, mut hard_ok) = (0usize, 0usize);
+    let mut per_family: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
+    for spec in scene_specs(scenes, mesh_scenes, mesh.as_ref()) {
+        let (species, index) = (spec.species, spec.index);
+        {
+            {
+                let d = draw_spec(&spec, seed, mesh.as_ref());
                 let Ok(frame) = simulate(&d) else { continue };
                 let t0 = Instant::now();
                 let decisions = c.classify(&frame.clusters, frame.viewpoint)?;
@@ -443,13 +455,28 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                         .or_default() += 1;
                 }
                 with_animal += usize::from(has_animal);
+                let animal_points = frame
+                    .truth
+                    .iter()
+                    .filter(|t| t.class == "animal" && t.purity >= 0.5)
+                    .map(|t| t.len)
+                    .max()
+                    .unwrap_or(0);
+                if animal_points < HARDLY_VISIBLE {
+                    hard += 1;
+                    hard_ok += usize::from(ok && sp_ok);
+                }
+                let fam = per_family.entry(spec.family.clone()).or_default();
+                fam.0 += 1;
+                fam.1 += usize::from(ok);
+                fam.2 += usize::from(ok && sp_ok);
                 frames_ok += usize::from(ok);
                 species_ok += usize::from(ok && sp_ok);
                 if !ok || !sp_ok {
                     failures.push(format!(
                         "{} {} scene {index}: {}",
                         species_name(species),
-                        trunk.name(),
+                        spec.family,
                         decisions
                             .iter()
                             .map(|dec| format!(
@@ -507,6 +534,19 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         "... and species right: {species_ok} ({:.1} %)",
         pct(species_ok)
     );
+    println!(
+        "hardly visible animal (not segmented, or under {HARDLY_VISIBLE} points): {hard} frames, {hard_ok} of them right; the other {}: {} right ({:.1} %)",
+        frames - hard,
+        species_ok - hard_ok,
+        100.0 * (species_ok - hard_ok) as f64 / (frames - hard).max(1) as f64
+    );
+    for (fam, (n, ok, sp)) in &per_family {
+        println!(
+            "  {fam}: {n} frames, accepted right {ok} ({:.1} %), species right {sp} ({:.1} %)",
+            100.0 * *ok as f64 / (*n).max(1) as f64,
+            100.0 * *sp as f64 / (*n).max(1) as f64
+        );
+    }
     times.sort_by(f64::total_cmp);
     if !times.is_empty() {
         println!(

@@ -16,6 +16,10 @@ use crate::params::{
 use std::path::Path;
 use thiserror::Error;
 
+/// Library classes of clusters that look like an animal: the animal, a piece split off
+/// one, a partly hidden one. A cluster whose nearest entry is one of them is a candidate.
+pub const ANIMAL_LIKE: [&str; 3] = [super::library::ANIMAL, "animal_part", "occluded_animal"];
+
 /// The library shipped in the repository (`models/vfh_library.txt`), compiled in: what
 /// `library_file: ""` means. Rebuilt by `vfh_library build --sim` (see the README).
 pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
@@ -26,10 +30,12 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// |---|---|---|
 /// | `library_file` | `""` (the shipped library) | the model library |
 /// | `max_distance` | 250 | largest distance (L1 of the VFHs plus the weighted height difference) to an animal entry that still accepts; a VFH's mass is about 400 |
-/// | `k` | 5 | neighbours that vote for the confidence |
+/// | `k` | 9 | neighbours that vote: the animal entries among them rank the candidates and give the confidence |
 /// | `min_points` | 30 | a smaller cluster is rejected without a signature |
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
-/// | `max_length_m` | 4.0 | a cluster whose horizontal extent is longer is rejected without a signature |
+/// | `max_length_m` | 4.0 | a cluster whose horizontal extent (bounding-box diagonal) is longer is rejected without a signature |
+/// | `min_top_m` | 0.25 | a cluster whose top is lower is rejected without a signature (floor remnants) |
+/// | `min_thickness` | 0.04 | a cluster flatter than this (smallest to largest principal standard deviation; an animal's is at least 0.07) is rejected without a signature (walls, boards) |
 /// | `size_weight` | 400 | per metre of height difference, added to the L1 distance |
 /// | `viewpoint` | `[0, 0, 1.2]` | the camera in the clusters' frame (the segmenter's ground frame: `[0, 0, camera height]`) |
 /// | `search` | linear | exact search: `linear` or `kdtree` |
@@ -47,6 +53,10 @@ pub struct ClassifierParams {
     pub max_top_m: f64,
     /// Longest horizontal extent considered, metres.
     pub max_length_m: f64,
+    /// Lowest cluster top considered, metres.
+    pub min_top_m: f64,
+    /// Smallest thickness (smallest to largest principal standard deviation) considered.
+    pub min_thickness: f64,
     /// Weight of the height difference in the distance, per metre.
     pub size_weight: f64,
     /// Camera position in the clusters' frame, metres.
@@ -60,10 +70,12 @@ impl Default for ClassifierParams {
         ClassifierParams {
             library_file: String::new(),
             max_distance: 250.0,
-            k: 5,
+            k: 9,
             min_points: 30,
             max_top_m: 2.5,
             max_length_m: 4.0,
+            min_top_m: 0.25,
+            min_thickness: 0.04,
             size_weight: f64::from(super::library::SIZE_WEIGHT),
             viewpoint: [0.0, 0.0, 1.2],
             search: Search::Linear,
@@ -124,6 +136,8 @@ impl ClassifierParams {
             min_points: p.usize("min_points")?.max(2),
             max_top_m: positive("max_top_m")?,
             max_length_m: positive("max_length_m")?,
+            min_top_m: p.f64("min_top_m")?,
+            min_thickness: p.f64("min_thickness")?,
             size_weight,
             viewpoint,
             search,
@@ -141,6 +155,8 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("min_points", ParamValue::Integer(d.min_points as i64), "clusters with fewer points are rejected without a signature"),
         ParamSpec::new("max_top_m", ParamValue::Double(d.max_top_m), "clusters reaching higher above the ground (m) are rejected without a signature"),
         ParamSpec::new("max_length_m", ParamValue::Double(d.max_length_m), "clusters longer than this horizontally (m) are rejected without a signature"),
+        ParamSpec::new("min_top_m", ParamValue::Double(d.min_top_m), "clusters whose top is lower above the ground (m) are rejected without a signature (floor remnants, litter)"),
+        ParamSpec::new("min_thickness", ParamValue::Double(d.min_thickness), "clusters flatter than this (smallest to largest principal standard deviation) are rejected without a signature (walls, boards, floor)"),
         ParamSpec::new("size_weight", ParamValue::Double(d.size_weight), "weight of the difference in cluster height (per metre) added to the L1 VFH distance"),
         ParamSpec::new("viewpoint", ParamValue::DoubleArray(d.viewpoint.to_vec()), "the camera in the clusters' frame, metres (segmenter ground frame: [0, 0, camera height])"),
         ParamSpec::new("search", ParamValue::String("linear".into()), "exact nearest-neighbour search: linear or kdtree"),
@@ -149,7 +165,9 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 6] = [
+pub const RANGES: [(&str, ParamRange); 8] = [
+    ("min_top_m", double_range(0.0, 100.0)),
+    ("min_thickness", double_range(0.0, 1.0)),
     ("max_distance", double_range(0.001, 1000.0)),
     ("max_top_m", double_range(0.01, 100.0)),
     ("max_length_m", double_range(0.01, 100.0)),
@@ -204,6 +222,12 @@ pub struct Decision {
     /// Share of the `k` nearest entries within `max_distance` that agree with the nearest
     /// on class and species (0 when the nearest is beyond `max_distance`).
     pub confidence: f64,
+    /// Animal entries among the `k` nearest within `max_distance`.
+    pub animal_votes: usize,
+    /// True when the nearest entry is an animal, a piece of one or a partly hidden one
+    /// (within `max_distance`) and at least one neighbour is an animal: the cluster may
+    /// be the animal.
+    pub candidate: bool,
     /// Horizontal distance from the viewpoint to the cluster's centroid, metres.
     pub range_m: f64,
     /// True for the one accepted cluster of the frame.
@@ -292,6 +316,10 @@ impl Classifier {
                 e.class == first.class && e.species == first.species
             })
             .count();
+        let animal_votes = within
+            .iter()
+            .filter(|n| entries[n.index].is_animal())
+            .count();
         // The species: the most common among the animal entries within reach (ties: the
         // nearer's).
         let mut species = first.species.clone();
@@ -310,13 +338,22 @@ impl Classifier {
                 species = Some(s.clone());
             }
         }
+        let candidate = ANIMAL_LIKE.contains(&first.class.as_str())
+            && f64::from(near[0].distance) <= self.params.max_distance
+            && animal_votes > 0;
         let decision = Decision {
             label: 0,
             points: 0,
             class: Some(first.class.clone()),
             species,
             distance: f64::from(near[0].distance),
-            confidence: agree as f64 / self.params.k as f64,
+            confidence: if candidate {
+                animal_votes as f64 / self.params.k as f64
+            } else {
+                agree as f64 / self.params.k as f64
+            },
+            animal_votes,
+            candidate,
             range_m: f64::NAN,
             accepted: false,
         };
@@ -342,11 +379,9 @@ impl Classifier {
         }
         let mut decisions = Vec::with_capacity(groups.len());
         for (label, points) in groups {
-            let (top_m, length_m) = extent(&points);
-            let mut d = if points.len() < self.params.min_points
-                || f64::from(top_m) > self.params.max_top_m
-                || f64::from(length_m) > self.params.max_length_m
-            {
+            let shape = shape_features(&points);
+            let top_m = shape.top_m;
+            let mut d = if points.len() < self.params.min_points || !self.plausible(&shape) {
                 None
             } else {
                 match self.signature(&points, viewpoint) {
@@ -362,6 +397,8 @@ impl Classifier {
                 species: None,
                 distance: f64::INFINITY,
                 confidence: 0.0,
+                animal_votes: 0,
+                candidate: false,
                 range_m: f64::NAN,
                 accepted: false,
             });
@@ -370,19 +407,34 @@ impl Classifier {
             d.range_m = horizontal_range(&points, viewpoint);
             decisions.push(d);
         }
+        // The candidate with the most animal entries among its neighbours; ties: the
+        // larger cluster, then the nearer.
         let best = decisions
             .iter()
             .enumerate()
-            .filter(|(_, d)| {
-                d.class.as_deref() == Some(super::library::ANIMAL)
-                    && d.distance <= self.params.max_distance
+            .filter(|(_, d)| d.candidate)
+            .max_by(|a, b| {
+                a.1.animal_votes
+                    .cmp(&b.1.animal_votes)
+                    .then(a.1.points.cmp(&b.1.points))
+                    .then(b.1.range_m.total_cmp(&a.1.range_m))
             })
-            .min_by(|a, b| a.1.range_m.total_cmp(&b.1.range_m))
             .map(|(i, _)| i);
         if let Some(i) = best {
             decisions[i].accepted = true;
         }
         Ok(decisions)
+    }
+}
+
+impl Classifier {
+    /// The cheap shape test before any normal is estimated: false for a cluster no
+    /// animal could be (too high, too long, flat like a wall or a floor, too low).
+    pub fn plausible(&self, g: &ShapeFeatures) -> bool {
+        f64::from(g.top_m) <= self.params.max_top_m
+            && f64::from(g.diagonal_m) <= self.params.max_length_m
+            && f64::from(g.thickness()) >= self.params.min_thickness
+            && f64::from(g.top_m) >= self.params.min_top_m
     }
 }
 
