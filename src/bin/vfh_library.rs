@@ -40,7 +40,9 @@ usage:
   vfh_library info LIB
   vfh_library signature CLOUD [--viewpoint x,y,z] [--normal-radius R]
   vfh_library confusion [--library LIB] [--scenes N] [--seed S] [--search linear|kdtree]
-                        [--max-distance D] [--size-weight W]
+                        [--max-distance D] [--size-weight W] [--sample-points N]
+                        [--mesh FILE|none] [--mesh-scenes M]
+  vfh_library dump -o FILE.tsv [--scenes N] [--mesh-scenes M] [--seed S] [--mesh FILE|none]
   vfh_library bench [--library LIB] [--queries N]
 
 build     makes a library file (format: livestock_perception/vfh_library version 1, see
@@ -62,8 +64,14 @@ signature prints the 308 values of a cloud's VFH (PCL's VFHSignature308, PCL's
           viewpoint (default 0,0,0, as pcl_normal_estimation).
 confusion runs the classifier on held-out simulated scenes (seeds from 90000 unless
           --seed; never used for the shipped library), N per species and trunk (default
-          100), and prints the confusion table (true class x decision) and the frame
-          rates: animal accepted with every other cluster rejected, and species right.
+          100) plus M (default N) cattle scenes with the mesh animal FILE (default
+          tests/data/animals/dairy_cow.ply, from the repository root; never in the
+          library), and prints the confusion table (true class x decision), the frame
+          rates (animal accepted with every other cluster rejected; and species right),
+          the frames whose animal is hardly visible (not segmented, or under 300
+          points) apart, each animal family, and the time per frame.
+dump      writes every cluster of such scenes as a TSV line: scene, truth (class, purity,
+          species), points, range, camera height, shape features, VFH (for study).
 bench     times the exact nearest-neighbour search of a library: linear scan against the
           kiddo k-d tree, on the library's own signatures as queries.
 ";
@@ -365,6 +373,9 @@ fn classifier(a: &Args) -> Result<Classifier> {
     if let Some(d) = a.flags.get("--max-distance") {
         params.max_distance = d.parse().context("--max-distance: not a number")?;
     }
+    if let Some(n) = a.flags.get("--sample-points") {
+        params.sample_points = n.parse().context("--sample-points: not a count")?;
+    }
     if let Some(w) = a.flags.get("--size-weight") {
         params.size_weight = w.parse().context("--size-weight: not a number")?;
     }
@@ -383,6 +394,7 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             "--size-weight",
             "--mesh",
             "--mesh-scenes",
+            "--sample-points",
         ],
         &[],
     )?;

@@ -9,7 +9,10 @@
 use super::library::{Library, LibraryError, Neighbour, Search};
 use super::vfh::{vfh, Vfh, VfhError, VfhParams};
 use crate::cloud::Cloud;
-use crate::normals::{estimate_normals, NormalError, NormalParams};
+use crate::normals::{
+    estimate_normals, fit_plane, flip_towards_viewpoint, NormalError, NormalParams,
+};
+use crate::spatial::PointTree;
 use crate::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
 };
@@ -36,6 +39,7 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | `max_length_m` | 4.0 | a cluster whose horizontal extent (bounding-box diagonal) is longer is rejected without a signature |
 /// | `min_top_m` | 0.25 | a cluster whose top is lower is rejected without a signature (floor remnants) |
 /// | `min_thickness` | 0.04 | a cluster flatter than this (smallest to largest principal standard deviation; an animal's is at least 0.07) is rejected without a signature (walls, boards) |
+/// | `sample_points` | 300 | a larger cluster is ranked on the VFH of an even sample of this many points (their normals from the whole cluster); the accepted one then gets its exact, PCL-equal signature for species and confidence; 0: all exact |
 /// | `size_weight` | 400 | per metre of height difference, added to the L1 distance |
 /// | `viewpoint` | `[0, 0, 1.2]` | the camera in the clusters' frame (the segmenter's ground frame: `[0, 0, camera height]`) |
 /// | `search` | linear | exact search: `linear` or `kdtree` |
@@ -57,6 +61,8 @@ pub struct ClassifierParams {
     pub min_top_m: f64,
     /// Smallest thickness (smallest to largest principal standard deviation) considered.
     pub min_thickness: f64,
+    /// Larger clusters are ranked on the VFH of a sample of this many points (0: never).
+    pub sample_points: usize,
     /// Weight of the height difference in the distance, per metre.
     pub size_weight: f64,
     /// Camera position in the clusters' frame, metres.
@@ -76,6 +82,7 @@ impl Default for ClassifierParams {
             max_length_m: 4.0,
             min_top_m: 0.25,
             min_thickness: 0.04,
+            sample_points: 300,
             size_weight: f64::from(super::library::SIZE_WEIGHT),
             viewpoint: [0.0, 0.0, 1.2],
             search: Search::Linear,
@@ -138,6 +145,7 @@ impl ClassifierParams {
             max_length_m: positive("max_length_m")?,
             min_top_m: p.f64("min_top_m")?,
             min_thickness: p.f64("min_thickness")?,
+            sample_points: p.usize("sample_points")?,
             size_weight,
             viewpoint,
             search,
@@ -157,6 +165,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("max_length_m", ParamValue::Double(d.max_length_m), "clusters longer than this horizontally (m) are rejected without a signature"),
         ParamSpec::new("min_top_m", ParamValue::Double(d.min_top_m), "clusters whose top is lower above the ground (m) are rejected without a signature (floor remnants, litter)"),
         ParamSpec::new("min_thickness", ParamValue::Double(d.min_thickness), "clusters flatter than this (smallest to largest principal standard deviation) are rejected without a signature (walls, boards, floor)"),
+        ParamSpec::new("sample_points", ParamValue::Integer(d.sample_points as i64), "larger clusters are ranked on the VFH of an even sample of this many points (normals from the whole cluster); the accepted one gets its exact signature; 0: every cluster exact"),
         ParamSpec::new("size_weight", ParamValue::Double(d.size_weight), "weight of the difference in cluster height (per metre) added to the L1 VFH distance"),
         ParamSpec::new("viewpoint", ParamValue::DoubleArray(d.viewpoint.to_vec()), "the camera in the clusters' frame, metres (segmenter ground frame: [0, 0, camera height])"),
         ParamSpec::new("search", ParamValue::String("linear".into()), "exact nearest-neighbour search: linear or kdtree"),
@@ -165,7 +174,8 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 8] = [
+pub const RANGES: [(&str, ParamRange); 9] = [
+    ("sample_points", int_range(0, 1_000_000)),
     ("min_top_m", double_range(0.0, 100.0)),
     ("min_thickness", double_range(0.0, 1.0)),
     ("max_distance", double_range(0.001, 1000.0)),
@@ -378,13 +388,21 @@ impl Classifier {
             }
         }
         let mut decisions = Vec::with_capacity(groups.len());
+        let mut clouds = Vec::with_capacity(groups.len());
+        let cap = self.params.sample_points;
         for (label, points) in groups {
             let shape = shape_features(&points);
             let top_m = shape.top_m;
+            let sampled = cap > 0 && points.len() > cap;
             let mut d = if points.len() < self.params.min_points || !self.plausible(&shape) {
                 None
             } else {
-                match self.signature(&points, viewpoint) {
+                let sig = if sampled {
+                    sampled_signature(&points, cap, self.library.normal_radius_m, viewpoint)
+                } else {
+                    self.signature(&points, viewpoint)
+                };
+                match sig {
                     Ok(sig) => Some(self.judge(&sig, top_m).1),
                     Err(ClassifyError::Vfh(VfhError::TooFewPoints { .. })) => None,
                     Err(e) => return Err(e),
@@ -406,6 +424,7 @@ impl Classifier {
             d.points = points.len();
             d.range_m = horizontal_range(&points, viewpoint);
             decisions.push(d);
+            clouds.push((points, top_m, sampled));
         }
         // The candidate with the most animal entries among its neighbours; ties: the
         // larger cluster, then the nearer.
@@ -421,6 +440,19 @@ impl Classifier {
             })
             .map(|(i, _)| i);
         if let Some(i) = best {
+            // The accepted cluster's own, exact signature (PCL's, every point) gives its
+            // species, distance and confidence when it was ranked on a sample.
+            let (points, top_m, sampled) = &clouds[i];
+            if *sampled {
+                let sig = self.signature(points, viewpoint)?;
+                let exact = self.judge(&sig, *top_m).1;
+                let d = &mut decisions[i];
+                d.class = exact.class;
+                d.species = exact.species;
+                d.distance = exact.distance;
+                d.confidence = exact.confidence;
+                d.animal_votes = exact.animal_votes;
+            }
             decisions[i].accepted = true;
         }
         Ok(decisions)
@@ -484,6 +516,45 @@ pub fn signature(
     Ok(vfh(
         points,
         &n,
+        &VfhParams {
+            viewpoint,
+            ..VfhParams::default()
+        },
+    )?)
+}
+
+/// The VFH of an evenly spread sample of at most `cap` of `points` (every
+/// `ceil(n / cap)`-th), each sampled point's normal estimated from all its neighbours in
+/// `points` (so the sample's normals are exactly those of the whole cluster): a cheaper
+/// approximation of the cluster's signature for ranking large clusters.
+pub fn sampled_signature(
+    points: &[[f32; 3]],
+    cap: usize,
+    normal_radius_m: f64,
+    viewpoint: [f32; 3],
+) -> Result<Vfh, ClassifyError> {
+    let stride = points.len().div_ceil(cap.max(1)).max(1);
+    let radius = normal_radius_m as f32;
+    if !(radius.is_finite() && radius > 0.0) || stride == 1 {
+        return signature(points, normal_radius_m, viewpoint);
+    }
+    let tree = PointTree::new(points);
+    let mut sample = Vec::with_capacity(points.len() / stride + 1);
+    let mut normals = Vec::with_capacity(sample.capacity());
+    let mut near = Vec::new();
+    for p in points.iter().step_by(stride) {
+        near.clear();
+        near.extend(tree.within_radius(p, radius).into_iter().map(|(i, _)| i));
+        let n = match fit_plane(points, &near) {
+            Some(plane) => flip_towards_viewpoint(*p, plane.normal.map(|c| c as f32), viewpoint),
+            None => [f32::NAN; 3],
+        };
+        sample.push(*p);
+        normals.push(n);
+    }
+    Ok(vfh(
+        &sample,
+        &normals,
         &VfhParams {
             viewpoint,
             ..VfhParams::default()
