@@ -278,3 +278,138 @@ fn the_library_tool_builds_describes_and_prints_signatures() {
         text(&out)
     );
 }
+
+/// Over DDS (ROS_DOMAIN_ID 50-59): `bag play --loop` publishes two clusters frames (a
+/// scene with its animal, then the same scene's clutter alone) on /barn/clusters, the
+/// node picks the animal, and `bag record` gets `animal/points` for the first frame only
+/// and an `animal/detections` array for each (empty for the second). Looping: a frame
+/// sent before every endpoint has matched may be lost; what arrives must be right.
+#[test]
+#[ignore = "bag record cannot record vision_msgs/msg/Detection3DArray yet (not among msg::any's known types): the detections never arrive; animal/points does"]
+fn over_dds_clusters_in_animal_and_detections_out() {
+    use livestock_perception::bag::BagWriter;
+    use livestock_perception::node::qos;
+    use std::process::{Child, Stdio};
+    use std::time::{Duration, Instant};
+
+    fn wait(child: &mut Child, limit: Duration, what: &str) -> std::process::ExitStatus {
+        let deadline = Instant::now() + limit;
+        loop {
+            if let Some(status) = child.try_wait().expect("wait works") {
+                return status;
+            }
+            if Instant::now() >= deadline {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{what} did not finish within {limit:?}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    const BAG: &str = env!("CARGO_BIN_EXE_bag");
+    let domain = (50 + std::process::id() % 10).to_string();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let f = scene(Species::Cattle, 1);
+    let animal = f
+        .truth
+        .iter()
+        .find(|t| t.class == "animal")
+        .expect("an animal cluster")
+        .len;
+    let labels = f.clusters.field("label").expect("label").to_u32_vec();
+    let keep: Vec<usize> = (0..f.clusters.len())
+        .filter(|&i| !f.truth[labels[i] as usize].class.contains("animal"))
+        .collect();
+    let clutter = f.clusters.select(&keep);
+    let input = dir.path().join("clusters.mcap");
+    let recorded = dir.path().join("animal.mcap");
+    let (t1, t2) = (1_000_000_000u64, 2_000_000_000u64);
+    {
+        let mut w = BagWriter::create(&input).expect("creates");
+        let h = w
+            .add_topic(
+                "/barn/clusters",
+                "sensor_msgs/msg/PointCloud2",
+                &qos::CLOUD_OUT,
+            )
+            .expect("topic");
+        for (t, c) in [(t1, &f.clusters), (t2, &clutter)] {
+            let c = c.clone().with_header("ground", t as i64);
+            w.write_cloud(h, t, &c).expect("writes");
+        }
+        w.finish().expect("finishes");
+    }
+    let spawn = |exe: &str, args: &[&str]| -> Child {
+        Command::new(exe)
+            .args(args)
+            .env("ROS_DOMAIN_ID", &domain)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("starts")
+    };
+    let mut recorder = spawn(
+        BAG,
+        &[
+            "record",
+            "-o",
+            s(&recorded),
+            "/barn/animal/points",
+            "/barn/animal/detections",
+            "--type",
+            "/barn/animal/points:=sensor_msgs/msg/PointCloud2",
+            "--type",
+            "/barn/animal/detections:=vision_msgs/msg/Detection3DArray",
+            "--max-messages",
+            "6",
+        ],
+    );
+    let vp = viewpoint_arg(&f);
+    let mut node = spawn(NODE, &["--ros-args", "-p", &vp]);
+    let mut player = spawn(
+        BAG,
+        &["play", s(&input), "--loop", "--wait-for-readers", "20"],
+    );
+    let status = wait(&mut recorder, Duration::from_secs(90), "bag record");
+    for c in [&mut player, &mut node] {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    assert!(status.success(), "bag record failed");
+    let (mut clouds, mut dets) = (Vec::new(), Vec::new());
+    for m in BagReader::open(&recorded).expect("bag opens") {
+        let m = m.expect("message");
+        match m.topic() {
+            "/barn/animal/points" => clouds.push(m.decode_cloud().expect("PointCloud2")),
+            "/barn/animal/detections" => {
+                dets.push(m.decode::<Detection3DArray>().expect("detections"))
+            }
+            other => panic!("unexpected topic {other}"),
+        }
+    }
+    assert_eq!(clouds.len() + dets.len(), 6);
+    assert!(!clouds.is_empty(), "an animal cloud");
+    for c in &clouds {
+        assert_eq!(c.len(), animal, "exactly the animal's points");
+        assert_eq!(c.stamp_ns, t1 as i64, "only for the frame with the animal");
+    }
+    let stamp = |d: &Detection3DArray| {
+        i64::from(d.header.stamp.sec) * 1_000_000_000 + i64::from(d.header.stamp.nanosec)
+    };
+    let (mut with, mut without) = (0, 0);
+    for d in &dets {
+        if stamp(d) == t1 as i64 {
+            assert_eq!(d.detections.len(), 1);
+            assert_eq!(d.detections[0].results[0].hypothesis.class_id, "cattle");
+            with += 1;
+        } else {
+            assert_eq!(stamp(d), t2 as i64);
+            assert!(d.detections.is_empty(), "no animal: an empty array");
+            without += 1;
+        }
+    }
+    assert!(
+        with > 0 && without > 0,
+        "both frames' detections: {with} and {without}"
+    );
+}

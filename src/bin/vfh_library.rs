@@ -4,12 +4,12 @@
 
 use anyhow::{bail, Context, Result};
 use livestock_perception::bag::BagReader;
-use livestock_perception::camera::{Species, Trunk};
-use livestock_perception::classify::classifier::extent;
-use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::camera::loft::dairy_cow_dims;
 use livestock_perception::camera::mesh_animal::MeshAnimal;
+use livestock_perception::camera::{Species, Trunk};
+use livestock_perception::classify::classifier::extent;
 use livestock_perception::classify::classifier::shape_features;
+use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
 use livestock_perception::classify::{
     signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, VfhParams,
@@ -573,7 +573,6 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-
 /// One scene of a run: species, animal family (a trunk family or `mesh`), index.
 struct SceneSpec {
     species: Species,
@@ -652,7 +651,10 @@ fn dump_cmd(args: &[String]) -> Result<()> {
     let mut text = String::from(
         "frame\tspecies\tfamily\tindex\tlabel\tclass\tpurity\ttrue_species\tpoints\trange_m\tcamera_z\ttop_m\tbottom_m\tlength_m\twidth_m\tdiagonal_m\tsigma0\tsigma1\tsigma2\tnormal_z\tvfh\n",
     );
-    for (f, s) in scene_specs(scenes, mesh_scenes, mesh.as_ref()).iter().enumerate() {
+    for (f, s) in scene_specs(scenes, mesh_scenes, mesh.as_ref())
+        .iter()
+        .enumerate()
+    {
         let d = draw_spec(s, seed, mesh.as_ref());
         let Ok(frame) = simulate(&d) else { continue };
         let labels = frame
@@ -677,7 +679,8 @@ fn dump_cmd(args: &[String]) -> Result<()> {
             let (cx, cy) = points.iter().fold((0.0, 0.0), |(x, y), p| {
                 (x + f64::from(p[0]) / n, y + f64::from(p[1]) / n)
             });
-            let range = (cx - f64::from(frame.viewpoint[0])).hypot(cy - f64::from(frame.viewpoint[1]));
+            let range =
+                (cx - f64::from(frame.viewpoint[0])).hypot(cy - f64::from(frame.viewpoint[1]));
             let sig = if points.len() >= 30 {
                 signature(&points, NORMAL_RADIUS_M, frame.viewpoint)
                     .map(|v| {

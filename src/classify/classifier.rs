@@ -12,10 +12,10 @@ use crate::cloud::Cloud;
 use crate::normals::{
     estimate_normals, fit_plane, flip_towards_viewpoint, NormalError, NormalParams,
 };
-use crate::spatial::PointTree;
 use crate::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
 };
+use crate::spatial::PointTree;
 use std::path::Path;
 use thiserror::Error;
 
@@ -447,11 +447,15 @@ impl Classifier {
                 let sig = self.signature(points, viewpoint)?;
                 let exact = self.judge(&sig, *top_m).1;
                 let d = &mut decisions[i];
-                d.class = exact.class;
-                d.species = exact.species;
-                d.distance = exact.distance;
-                d.confidence = exact.confidence;
-                d.animal_votes = exact.animal_votes;
+                // When the exact signature's neighbours name no species (its nearest is
+                // not an animal), the sample's stands.
+                if exact.species.is_some() {
+                    d.class = exact.class;
+                    d.species = exact.species;
+                    d.distance = exact.distance;
+                    d.confidence = exact.confidence;
+                    d.animal_votes = exact.animal_votes;
+                }
             }
             decisions[i].accepted = true;
         }
