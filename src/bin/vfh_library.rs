@@ -4,10 +4,13 @@
 
 use anyhow::{bail, Context, Result};
 use livestock_perception::bag::BagReader;
+use livestock_perception::camera::loft::dairy_cow_dims;
+use livestock_perception::camera::mesh_animal::MeshAnimal;
 use livestock_perception::camera::{Species, Trunk};
 use livestock_perception::classify::classifier::extent;
+use livestock_perception::classify::classifier::shape_features;
 use livestock_perception::classify::library::ANIMAL;
-use livestock_perception::classify::scenes::{draw, simulate};
+use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
 use livestock_perception::classify::{
     signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, VfhParams,
 };
@@ -24,6 +27,11 @@ use std::time::Instant;
 const NORMAL_RADIUS_M: f64 = 0.05;
 /// First seed of the held-out scenes (`confusion`); the shipped library uses seeds below.
 const HELD_OUT_SEED: u64 = 90_000;
+/// The mesh animal of the held-out scenes unless `--mesh` says (relative to the
+/// repository root).
+/// Frames whose animal cluster has fewer points are reported apart as hardly visible.
+const HARDLY_VISIBLE: usize = 300;
+const DEFAULT_MESH: &str = "tests/data/animals/dairy_cow.ply";
 
 const USAGE: &str = "\
 usage:
@@ -32,7 +40,9 @@ usage:
   vfh_library info LIB
   vfh_library signature CLOUD [--viewpoint x,y,z] [--normal-radius R]
   vfh_library confusion [--library LIB] [--scenes N] [--seed S] [--search linear|kdtree]
-                        [--max-distance D] [--size-weight W]
+                        [--max-distance D] [--size-weight W] [--sample-points N]
+                        [--mesh FILE|none] [--mesh-scenes M]
+  vfh_library dump -o FILE.tsv [--scenes N] [--mesh-scenes M] [--seed S] [--mesh FILE|none]
   vfh_library bench [--library LIB] [--queries N]
 
 build     makes a library file (format: livestock_perception/vfh_library version 1, see
@@ -54,8 +64,14 @@ signature prints the 308 values of a cloud's VFH (PCL's VFHSignature308, PCL's
           viewpoint (default 0,0,0, as pcl_normal_estimation).
 confusion runs the classifier on held-out simulated scenes (seeds from 90000 unless
           --seed; never used for the shipped library), N per species and trunk (default
-          100), and prints the confusion table (true class x decision) and the frame
-          rates: animal accepted with every other cluster rejected, and species right.
+          100) plus M (default N) cattle scenes with the mesh animal FILE (default
+          tests/data/animals/dairy_cow.ply, from the repository root; never in the
+          library), and prints the confusion table (true class x decision), the frame
+          rates (animal accepted with every other cluster rejected; and species right),
+          the frames whose animal is hardly visible (not segmented, or under 300
+          points) apart, each animal family, and the time per frame.
+dump      writes every cluster of such scenes as a TSV line: scene, truth (class, purity,
+          species), points, range, camera height, shape features, VFH (for study).
 bench     times the exact nearest-neighbour search of a library: linear scan against the
           kiddo k-d tree, on the library's own signatures as queries.
 ";
@@ -357,6 +373,9 @@ fn classifier(a: &Args) -> Result<Classifier> {
     if let Some(d) = a.flags.get("--max-distance") {
         params.max_distance = d.parse().context("--max-distance: not a number")?;
     }
+    if let Some(n) = a.flags.get("--sample-points") {
+        params.sample_points = n.parse().context("--sample-points: not a count")?;
+    }
     if let Some(w) = a.flags.get("--size-weight") {
         params.size_weight = w.parse().context("--size-weight: not a number")?;
     }
@@ -373,6 +392,9 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             "--search",
             "--max-distance",
             "--size-weight",
+            "--mesh",
+            "--mesh-scenes",
+            "--sample-points",
         ],
         &[],
     )?;
@@ -385,10 +407,18 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         (0usize, 0usize, 0usize, 0usize);
     let mut times = Vec::new();
     let mut failures = Vec::new();
-    for species in [Species::Cattle, Species::Sheep] {
-        for trunk in Trunk::ALL {
-            for index in 0..scenes {
-                let d = draw(species, trunk, seed, index);
+    let mesh = mesh_of(&a)?;
+    let mesh_scenes: u64 = a.number("--mesh-scenes", scenes)?;
+    // Frames whose animal is hardly visible: not segmented as a cluster of its own, or
+    // its cluster under HARDLY_VISIBLE points. Counted in every rate, and also shown
+    // apart.
+    let (mut hard, mut hard_ok) = (0usize, 0usize);
+    let mut per_family: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
+    for spec in scene_specs(scenes, mesh_scenes, mesh.as_ref()) {
+        let (species, index) = (spec.species, spec.index);
+        {
+            {
+                let d = draw_spec(&spec, seed, mesh.as_ref());
                 let Ok(frame) = simulate(&d) else { continue };
                 let t0 = Instant::now();
                 let decisions = c.classify(&frame.clusters, frame.viewpoint)?;
@@ -437,13 +467,28 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                         .or_default() += 1;
                 }
                 with_animal += usize::from(has_animal);
+                let animal_points = frame
+                    .truth
+                    .iter()
+                    .filter(|t| t.class == "animal" && t.purity >= 0.5)
+                    .map(|t| t.len)
+                    .max()
+                    .unwrap_or(0);
+                if animal_points < HARDLY_VISIBLE {
+                    hard += 1;
+                    hard_ok += usize::from(ok && sp_ok);
+                }
+                let fam = per_family.entry(spec.family.clone()).or_default();
+                fam.0 += 1;
+                fam.1 += usize::from(ok);
+                fam.2 += usize::from(ok && sp_ok);
                 frames_ok += usize::from(ok);
                 species_ok += usize::from(ok && sp_ok);
                 if !ok || !sp_ok {
                     failures.push(format!(
                         "{} {} scene {index}: {}",
                         species_name(species),
-                        trunk.name(),
+                        spec.family,
                         decisions
                             .iter()
                             .map(|dec| format!(
@@ -501,6 +546,19 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         "... and species right: {species_ok} ({:.1} %)",
         pct(species_ok)
     );
+    println!(
+        "hardly visible animal (not segmented, or under {HARDLY_VISIBLE} points): {hard} frames, {hard_ok} of them right; the other {}: {} right ({:.1} %)",
+        frames - hard,
+        species_ok - hard_ok,
+        100.0 * (species_ok - hard_ok) as f64 / (frames - hard).max(1) as f64
+    );
+    for (fam, (n, ok, sp)) in &per_family {
+        println!(
+            "  {fam}: {n} frames, accepted right {ok} ({:.1} %), species right {sp} ({:.1} %)",
+            100.0 * *ok as f64 / (*n).max(1) as f64,
+            100.0 * *sp as f64 / (*n).max(1) as f64
+        );
+    }
     times.sort_by(f64::total_cmp);
     if !times.is_empty() {
         println!(
@@ -512,6 +570,153 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     for f in failures.iter().take(20) {
         println!("failed: {f}");
     }
+    Ok(())
+}
+
+/// One scene of a run: species, animal family (a trunk family or `mesh`), index.
+struct SceneSpec {
+    species: Species,
+    family: String,
+    index: u64,
+}
+
+/// The scenes of a run: `scenes` per species and trunk family, and `mesh_scenes` cattle
+/// scenes with the mesh animal of `mesh` (when given).
+fn scene_specs(scenes: u64, mesh_scenes: u64, mesh: Option<&MeshAnimal>) -> Vec<SceneSpec> {
+    let mut v = Vec::new();
+    for species in [Species::Cattle, Species::Sheep] {
+        for trunk in Trunk::ALL {
+            for index in 0..scenes {
+                v.push(SceneSpec {
+                    species,
+                    family: trunk.name().to_string(),
+                    index,
+                });
+            }
+        }
+    }
+    if mesh.is_some() {
+        for index in 0..mesh_scenes {
+            v.push(SceneSpec {
+                species: Species::Cattle,
+                family: "mesh".into(),
+                index,
+            });
+        }
+    }
+    v
+}
+
+fn draw_spec(s: &SceneSpec, seed: u64, mesh: Option<&MeshAnimal>) -> SceneDraw {
+    match (s.family.as_str(), mesh) {
+        ("mesh", Some(m)) => draw_mesh(s.species, m, &dairy_cow_dims(), seed, s.index),
+        _ => {
+            let trunk = Trunk::ALL
+                .into_iter()
+                .find(|t| t.name() == s.family)
+                .unwrap_or(Trunk::Ellipsoids);
+            draw(s.species, trunk, seed, s.index)
+        }
+    }
+}
+
+/// The mesh animal of `--mesh` (default: the repository's dairy cow, from the
+/// repository root); `--mesh none`: without.
+fn mesh_of(a: &Args) -> Result<Option<MeshAnimal>> {
+    let path = a
+        .flags
+        .get("--mesh")
+        .map(String::as_str)
+        .unwrap_or(DEFAULT_MESH);
+    if path == "none" {
+        return Ok(None);
+    }
+    let m = MeshAnimal::load(Path::new(path)).with_context(|| {
+        format!("--mesh {path} (run from the repository root, or give --mesh FILE or --mesh none)")
+    })?;
+    Ok(Some(m))
+}
+
+fn dump_cmd(args: &[String]) -> Result<()> {
+    let a = parse(
+        args,
+        &["-o", "--scenes", "--mesh-scenes", "--seed", "--mesh"],
+        &[],
+    )?;
+    let out = a.flags.get("-o").context("dump needs -o FILE")?;
+    let scenes: u64 = a.number("--scenes", 100)?;
+    let mesh_scenes: u64 = a.number("--mesh-scenes", scenes)?;
+    let seed: u64 = a.number("--seed", HELD_OUT_SEED)?;
+    let mesh = mesh_of(&a)?;
+    let mut text = String::from(
+        "frame\tspecies\tfamily\tindex\tlabel\tclass\tpurity\ttrue_species\tpoints\trange_m\tcamera_z\ttop_m\tbottom_m\tlength_m\twidth_m\tdiagonal_m\tsigma0\tsigma1\tsigma2\tnormal_z\tvfh\n",
+    );
+    for (f, s) in scene_specs(scenes, mesh_scenes, mesh.as_ref())
+        .iter()
+        .enumerate()
+    {
+        let d = draw_spec(s, seed, mesh.as_ref());
+        let Ok(frame) = simulate(&d) else { continue };
+        let labels = frame
+            .clusters
+            .field("label")
+            .context("label field")?
+            .to_u32_vec();
+        for t in &frame.truth {
+            let points: Vec<[f32; 3]> = frame
+                .clusters
+                .points()
+                .iter()
+                .zip(&labels)
+                .filter(|(_, l)| **l == t.label)
+                .map(|(p, _)| *p)
+                .collect();
+            if points.is_empty() {
+                continue;
+            }
+            let g = shape_features(&points);
+            let n = points.len() as f64;
+            let (cx, cy) = points.iter().fold((0.0, 0.0), |(x, y), p| {
+                (x + f64::from(p[0]) / n, y + f64::from(p[1]) / n)
+            });
+            let range =
+                (cx - f64::from(frame.viewpoint[0])).hypot(cy - f64::from(frame.viewpoint[1]));
+            let sig = if points.len() >= 30 {
+                signature(&points, NORMAL_RADIUS_M, frame.viewpoint)
+                    .map(|v| {
+                        v.0.iter()
+                            .map(|b| format!("{b:.4}"))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    })
+                    .unwrap_or_else(|_| "-".into())
+            } else {
+                "-".into()
+            };
+            text.push_str(&format!(
+                "{f}\t{}\t{}\t{}\t{}\t{}\t{:.3}\t{}\t{}\t{range:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.4}\t{:.4}\t{:.4}\t{:.3}\t{sig}\n",
+                species_name(s.species),
+                s.family,
+                s.index,
+                t.label,
+                t.class,
+                t.purity,
+                t.species.map_or("-", species_name),
+                points.len(),
+                frame.viewpoint[2],
+                g.top_m,
+                g.bottom_m,
+                g.length_m,
+                g.width_m,
+                g.diagonal_m,
+                g.sigma[0],
+                g.sigma[1],
+                g.sigma[2],
+                g.normal_z,
+            ));
+        }
+    }
+    std::fs::write(out, text).with_context(|| format!("writing {out}"))?;
     Ok(())
 }
 
@@ -564,6 +769,7 @@ fn main() -> ExitCode {
         Some("signature") => signature_cmd(rest),
         Some("confusion") => confusion_cmd(rest),
         Some("bench") => bench_cmd(rest),
+        Some("dump") => dump_cmd(rest),
         Some("--help" | "-h" | "help") => {
             print!("{USAGE}");
             Ok(())

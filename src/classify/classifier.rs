@@ -9,12 +9,19 @@
 use super::library::{Library, LibraryError, Neighbour, Search};
 use super::vfh::{vfh, Vfh, VfhError, VfhParams};
 use crate::cloud::Cloud;
-use crate::normals::{estimate_normals, NormalError, NormalParams};
+use crate::normals::{
+    estimate_normals, fit_plane, flip_towards_viewpoint, NormalError, NormalParams,
+};
 use crate::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
 };
+use crate::spatial::PointTree;
 use std::path::Path;
 use thiserror::Error;
+
+/// Library classes of clusters that look like an animal: the animal, a piece split off
+/// one, a partly hidden one. A cluster whose nearest entry is one of them is a candidate.
+pub const ANIMAL_LIKE: [&str; 3] = [super::library::ANIMAL, "animal_part", "occluded_animal"];
 
 /// The library shipped in the repository (`models/vfh_library.txt`), compiled in: what
 /// `library_file: ""` means. Rebuilt by `vfh_library build --sim` (see the README).
@@ -26,10 +33,13 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// |---|---|---|
 /// | `library_file` | `""` (the shipped library) | the model library |
 /// | `max_distance` | 250 | largest distance (L1 of the VFHs plus the weighted height difference) to an animal entry that still accepts; a VFH's mass is about 400 |
-/// | `k` | 5 | neighbours that vote for the confidence |
+/// | `k` | 9 | neighbours that vote: the animal entries among them rank the candidates and give the confidence |
 /// | `min_points` | 30 | a smaller cluster is rejected without a signature |
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
-/// | `max_length_m` | 4.0 | a cluster whose horizontal extent is longer is rejected without a signature |
+/// | `max_length_m` | 4.0 | a cluster whose horizontal extent (bounding-box diagonal) is longer is rejected without a signature |
+/// | `min_top_m` | 0.25 | a cluster whose top is lower is rejected without a signature (floor remnants) |
+/// | `min_thickness` | 0.04 | a cluster flatter than this (smallest to largest principal standard deviation; an animal's is at least 0.07) is rejected without a signature (walls, boards) |
+/// | `sample_points` | 300 | a larger cluster is ranked on the VFH of an even sample of this many points (their normals from the whole cluster); the accepted one then gets its exact, PCL-equal signature for species and confidence; 0: all exact |
 /// | `size_weight` | 400 | per metre of height difference, added to the L1 distance |
 /// | `viewpoint` | `[0, 0, 1.2]` | the camera in the clusters' frame (the segmenter's ground frame: `[0, 0, camera height]`) |
 /// | `search` | linear | exact search: `linear` or `kdtree` |
@@ -47,6 +57,12 @@ pub struct ClassifierParams {
     pub max_top_m: f64,
     /// Longest horizontal extent considered, metres.
     pub max_length_m: f64,
+    /// Lowest cluster top considered, metres.
+    pub min_top_m: f64,
+    /// Smallest thickness (smallest to largest principal standard deviation) considered.
+    pub min_thickness: f64,
+    /// Larger clusters are ranked on the VFH of a sample of this many points (0: never).
+    pub sample_points: usize,
     /// Weight of the height difference in the distance, per metre.
     pub size_weight: f64,
     /// Camera position in the clusters' frame, metres.
@@ -60,10 +76,13 @@ impl Default for ClassifierParams {
         ClassifierParams {
             library_file: String::new(),
             max_distance: 250.0,
-            k: 5,
+            k: 9,
             min_points: 30,
             max_top_m: 2.5,
             max_length_m: 4.0,
+            min_top_m: 0.25,
+            min_thickness: 0.04,
+            sample_points: 300,
             size_weight: f64::from(super::library::SIZE_WEIGHT),
             viewpoint: [0.0, 0.0, 1.2],
             search: Search::Linear,
@@ -124,6 +143,9 @@ impl ClassifierParams {
             min_points: p.usize("min_points")?.max(2),
             max_top_m: positive("max_top_m")?,
             max_length_m: positive("max_length_m")?,
+            min_top_m: p.f64("min_top_m")?,
+            min_thickness: p.f64("min_thickness")?,
+            sample_points: p.usize("sample_points")?,
             size_weight,
             viewpoint,
             search,
@@ -141,6 +163,9 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("min_points", ParamValue::Integer(d.min_points as i64), "clusters with fewer points are rejected without a signature"),
         ParamSpec::new("max_top_m", ParamValue::Double(d.max_top_m), "clusters reaching higher above the ground (m) are rejected without a signature"),
         ParamSpec::new("max_length_m", ParamValue::Double(d.max_length_m), "clusters longer than this horizontally (m) are rejected without a signature"),
+        ParamSpec::new("min_top_m", ParamValue::Double(d.min_top_m), "clusters whose top is lower above the ground (m) are rejected without a signature (floor remnants, litter)"),
+        ParamSpec::new("min_thickness", ParamValue::Double(d.min_thickness), "clusters flatter than this (smallest to largest principal standard deviation) are rejected without a signature (walls, boards, floor)"),
+        ParamSpec::new("sample_points", ParamValue::Integer(d.sample_points as i64), "larger clusters are ranked on the VFH of an even sample of this many points (normals from the whole cluster); the accepted one gets its exact signature; 0: every cluster exact"),
         ParamSpec::new("size_weight", ParamValue::Double(d.size_weight), "weight of the difference in cluster height (per metre) added to the L1 VFH distance"),
         ParamSpec::new("viewpoint", ParamValue::DoubleArray(d.viewpoint.to_vec()), "the camera in the clusters' frame, metres (segmenter ground frame: [0, 0, camera height])"),
         ParamSpec::new("search", ParamValue::String("linear".into()), "exact nearest-neighbour search: linear or kdtree"),
@@ -149,7 +174,10 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 6] = [
+pub const RANGES: [(&str, ParamRange); 9] = [
+    ("sample_points", int_range(0, 1_000_000)),
+    ("min_top_m", double_range(0.0, 100.0)),
+    ("min_thickness", double_range(0.0, 1.0)),
     ("max_distance", double_range(0.001, 1000.0)),
     ("max_top_m", double_range(0.01, 100.0)),
     ("max_length_m", double_range(0.01, 100.0)),
@@ -204,6 +232,12 @@ pub struct Decision {
     /// Share of the `k` nearest entries within `max_distance` that agree with the nearest
     /// on class and species (0 when the nearest is beyond `max_distance`).
     pub confidence: f64,
+    /// Animal entries among the `k` nearest within `max_distance`.
+    pub animal_votes: usize,
+    /// True when the nearest entry is an animal, a piece of one or a partly hidden one
+    /// (within `max_distance`) and at least one neighbour is an animal: the cluster may
+    /// be the animal.
+    pub candidate: bool,
     /// Horizontal distance from the viewpoint to the cluster's centroid, metres.
     pub range_m: f64,
     /// True for the one accepted cluster of the frame.
@@ -292,6 +326,10 @@ impl Classifier {
                 e.class == first.class && e.species == first.species
             })
             .count();
+        let animal_votes = within
+            .iter()
+            .filter(|n| entries[n.index].is_animal())
+            .count();
         // The species: the most common among the animal entries within reach (ties: the
         // nearer's).
         let mut species = first.species.clone();
@@ -310,13 +348,22 @@ impl Classifier {
                 species = Some(s.clone());
             }
         }
+        let candidate = ANIMAL_LIKE.contains(&first.class.as_str())
+            && f64::from(near[0].distance) <= self.params.max_distance
+            && animal_votes > 0;
         let decision = Decision {
             label: 0,
             points: 0,
             class: Some(first.class.clone()),
             species,
             distance: f64::from(near[0].distance),
-            confidence: agree as f64 / self.params.k as f64,
+            confidence: if candidate {
+                animal_votes as f64 / self.params.k as f64
+            } else {
+                agree as f64 / self.params.k as f64
+            },
+            animal_votes,
+            candidate,
             range_m: f64::NAN,
             accepted: false,
         };
@@ -341,15 +388,21 @@ impl Classifier {
             }
         }
         let mut decisions = Vec::with_capacity(groups.len());
+        let mut clouds = Vec::with_capacity(groups.len());
+        let cap = self.params.sample_points;
         for (label, points) in groups {
-            let (top_m, length_m) = extent(&points);
-            let mut d = if points.len() < self.params.min_points
-                || f64::from(top_m) > self.params.max_top_m
-                || f64::from(length_m) > self.params.max_length_m
-            {
+            let shape = shape_features(&points);
+            let top_m = shape.top_m;
+            let sampled = cap > 0 && points.len() > cap;
+            let mut d = if points.len() < self.params.min_points || !self.plausible(&shape) {
                 None
             } else {
-                match self.signature(&points, viewpoint) {
+                let sig = if sampled {
+                    sampled_signature(&points, cap, self.library.normal_radius_m, viewpoint)
+                } else {
+                    self.signature(&points, viewpoint)
+                };
+                match sig {
                     Ok(sig) => Some(self.judge(&sig, top_m).1),
                     Err(ClassifyError::Vfh(VfhError::TooFewPoints { .. })) => None,
                     Err(e) => return Err(e),
@@ -362,6 +415,8 @@ impl Classifier {
                 species: None,
                 distance: f64::INFINITY,
                 confidence: 0.0,
+                animal_votes: 0,
+                candidate: false,
                 range_m: f64::NAN,
                 accepted: false,
             });
@@ -369,20 +424,53 @@ impl Classifier {
             d.points = points.len();
             d.range_m = horizontal_range(&points, viewpoint);
             decisions.push(d);
+            clouds.push((points, top_m, sampled));
         }
+        // The candidate with the most animal entries among its neighbours; ties: the
+        // larger cluster, then the nearer.
         let best = decisions
             .iter()
             .enumerate()
-            .filter(|(_, d)| {
-                d.class.as_deref() == Some(super::library::ANIMAL)
-                    && d.distance <= self.params.max_distance
+            .filter(|(_, d)| d.candidate)
+            .max_by(|a, b| {
+                a.1.animal_votes
+                    .cmp(&b.1.animal_votes)
+                    .then(a.1.points.cmp(&b.1.points))
+                    .then(b.1.range_m.total_cmp(&a.1.range_m))
             })
-            .min_by(|a, b| a.1.range_m.total_cmp(&b.1.range_m))
             .map(|(i, _)| i);
         if let Some(i) = best {
+            // The accepted cluster's own, exact signature (PCL's, every point) gives its
+            // species, distance and confidence when it was ranked on a sample.
+            let (points, top_m, sampled) = &clouds[i];
+            if *sampled {
+                let sig = self.signature(points, viewpoint)?;
+                let exact = self.judge(&sig, *top_m).1;
+                let d = &mut decisions[i];
+                // When the exact signature's neighbours name no species (its nearest is
+                // not an animal), the sample's stands.
+                if exact.species.is_some() {
+                    d.class = exact.class;
+                    d.species = exact.species;
+                    d.distance = exact.distance;
+                    d.confidence = exact.confidence;
+                    d.animal_votes = exact.animal_votes;
+                }
+            }
             decisions[i].accepted = true;
         }
         Ok(decisions)
+    }
+}
+
+impl Classifier {
+    /// The cheap shape test before any normal is estimated: false for a cluster no
+    /// animal could be (too high, too long, flat like a wall or a floor, too low).
+    pub fn plausible(&self, g: &ShapeFeatures) -> bool {
+        f64::from(g.top_m) <= self.params.max_top_m
+            && f64::from(g.diagonal_m) <= self.params.max_length_m
+            && f64::from(g.thickness()) >= self.params.min_thickness
+            && f64::from(g.top_m) >= self.params.min_top_m
     }
 }
 
@@ -437,4 +525,133 @@ pub fn signature(
             ..VfhParams::default()
         },
     )?)
+}
+
+/// The VFH of an evenly spread sample of at most `cap` of `points` (every
+/// `ceil(n / cap)`-th), each sampled point's normal estimated from all its neighbours in
+/// `points` (so the sample's normals are exactly those of the whole cluster): a cheaper
+/// approximation of the cluster's signature for ranking large clusters.
+pub fn sampled_signature(
+    points: &[[f32; 3]],
+    cap: usize,
+    normal_radius_m: f64,
+    viewpoint: [f32; 3],
+) -> Result<Vfh, ClassifyError> {
+    let stride = points.len().div_ceil(cap.max(1)).max(1);
+    let radius = normal_radius_m as f32;
+    if !(radius.is_finite() && radius > 0.0) || stride == 1 {
+        return signature(points, normal_radius_m, viewpoint);
+    }
+    let tree = PointTree::new(points);
+    let mut sample = Vec::with_capacity(points.len() / stride + 1);
+    let mut normals = Vec::with_capacity(sample.capacity());
+    let mut near = Vec::new();
+    for p in points.iter().step_by(stride) {
+        near.clear();
+        near.extend(tree.within_radius(p, radius).into_iter().map(|(i, _)| i));
+        let n = match fit_plane(points, &near) {
+            Some(plane) => flip_towards_viewpoint(*p, plane.normal.map(|c| c as f32), viewpoint),
+            None => [f32::NAN; 3],
+        };
+        sample.push(*p);
+        normals.push(n);
+    }
+    Ok(vfh(
+        &sample,
+        &normals,
+        &VfhParams {
+            viewpoint,
+            ..VfhParams::default()
+        },
+    )?)
+}
+
+/// Cheap geometric features of a cluster (ground frame: z up, ground z = 0), what the
+/// decision uses beside the VFH (which is blind to scale).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ShapeFeatures {
+    /// Highest z, metres.
+    pub top_m: f32,
+    /// Lowest z, metres.
+    pub bottom_m: f32,
+    /// Extent along the cluster's main horizontal axis, metres.
+    pub length_m: f32,
+    /// Extent across it (horizontally), metres.
+    pub width_m: f32,
+    /// Diagonal of the axis-aligned horizontal bounding box, metres.
+    pub diagonal_m: f32,
+    /// Principal standard deviations of the 3-D points, largest first, metres.
+    pub sigma: [f32; 3],
+    /// |z| of the direction of least variance (1: a horizontal plane, 0: a vertical one).
+    pub normal_z: f32,
+}
+
+impl ShapeFeatures {
+    /// Smallest to largest principal standard deviation: near 0 for a plane or a bar.
+    pub fn thickness(&self) -> f32 {
+        self.sigma[2] / self.sigma[0].max(1e-6)
+    }
+    /// Middle to largest: near 0 for a bar or a rail.
+    pub fn breadth(&self) -> f32 {
+        self.sigma[1] / self.sigma[0].max(1e-6)
+    }
+}
+
+/// The [`ShapeFeatures`] of `points` (not empty).
+pub fn shape_features(points: &[[f32; 3]]) -> ShapeFeatures {
+    let n = points.len().max(1) as f64;
+    let mut mean = [0.0f64; 3];
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            mean[a] += f64::from(p[a]);
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= n);
+    let mut c = nalgebra::Matrix3::<f64>::zeros();
+    for p in points {
+        let d = nalgebra::Vector3::new(
+            f64::from(p[0]) - mean[0],
+            f64::from(p[1]) - mean[1],
+            f64::from(p[2]) - mean[2],
+        );
+        c += d * d.transpose();
+    }
+    c /= n;
+    let eig = nalgebra::SymmetricEigen::new(c);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let sigma = order.map(|i| eig.eigenvalues[i].max(0.0).sqrt() as f32);
+    let normal_z = eig.eigenvectors.column(order[2])[2].abs() as f32;
+    // The main horizontal axis from the 2x2 horizontal covariance.
+    let (sxx, sxy, syy) = (c[(0, 0)], c[(0, 1)], c[(1, 1)]);
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (ca, sa) = (angle.cos() as f32, angle.sin() as f32);
+    let (mut ul, mut uh, mut vl, mut vh) = (
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    );
+    for p in points {
+        let u = ca * p[0] + sa * p[1];
+        let v = -sa * p[0] + ca * p[1];
+        ul = ul.min(u);
+        uh = uh.max(u);
+        vl = vl.min(v);
+        vh = vh.max(v);
+    }
+    let (dx, dy) = (hi[0] - lo[0], hi[1] - lo[1]);
+    ShapeFeatures {
+        top_m: hi[2],
+        bottom_m: lo[2],
+        length_m: (uh - ul).max(vh - vl),
+        width_m: (uh - ul).min(vh - vl),
+        diagonal_m: (dx * dx + dy * dy).sqrt(),
+        sigma,
+        normal_z,
+    }
 }
