@@ -60,7 +60,7 @@ use crate::segment::{
     euclidean_clusters, fit_plane, AxisConstraint, ClusterError, ClusterParams, RansacParams,
 };
 use crate::spatial::PointTree;
-use crate::stance::{standing_plane, StanceParams};
+use crate::stance::{on_soles, standing_plane, StanceParams};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -1016,7 +1016,24 @@ pub fn find_ground(
                         s.legs,
                         100.0 * s.fill
                     ));
-                    found = Some((GroundSource::Hooves, s.plane, animal, s.legs));
+                    // The filters thin the sparse hoof bottoms away: the plane is moved
+                    // onto the soles of the unfiltered points.
+                    let n = Vector3::new(s.plane[0], s.plane[1], s.plane[2]);
+                    let mut h: Vec<f64> = animal_pts
+                        .iter()
+                        .map(|p| n.dot(&to_f64(p)) + s.plane[3])
+                        .collect();
+                    let height = quantile(&mut h, 0.999);
+                    let (plane, legs) = match on_soles(canonical.points(), s.plane, height) {
+                        Some((plane, feet)) => {
+                            notes.push(format!(
+                                "standing plane refined on the soles of {feet} feet (unfiltered points)"
+                            ));
+                            (plane, feet.max(s.legs))
+                        }
+                        None => (s.plane, s.legs),
+                    };
+                    found = Some((GroundSource::Hooves, plane, animal, legs));
                 }
                 None => {
                     return Err(ScanError::NoGround(format!(

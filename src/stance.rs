@@ -414,6 +414,180 @@ fn refine(
     ))
 }
 
+/// Height of the band above a first standing plane in which the feet are looked for
+/// among the unfiltered points, fraction of the animal's height.
+const SOLE_BAND_UP: f64 = 0.2;
+/// ... and how far below that plane (the filters thin the sparse hoof bottoms away, so
+/// the first plane lies above the soles), fraction of the animal's height.
+const SOLE_BAND_DOWN: f64 = 0.06;
+/// Cell size (metres) in which the feet are grouped on the plane.
+const FOOT_CELL: f64 = 0.03;
+/// A foot holds at least this share of the band's points.
+const MIN_FOOT_SHARE: f64 = 0.03;
+/// A sole point has another point of its foot within this height above it (an
+/// isolated point below, a flying pixel, is not a sole), metres.
+const SOLE_SUPPORT_M: f64 = 0.02;
+/// The feet refine the plane's normal by at most this much (degrees) from the first
+/// plane; a larger turn means the feet were not told apart.
+const MAX_SOLE_TURN_DEG: f64 = 8.0;
+
+/// A standing plane refined on the feet: `plane` from [`standing_plane`] (found on
+/// filtered points, whose sparse hoof bottoms the outlier filter thins away, so it lies
+/// some centimetres above the soles) moved onto the soles of the unfiltered points
+/// `raw` (same frame).
+///
+/// The points of `raw` in a band about the plane (from [`SOLE_BAND_DOWN`] below to
+/// [`SOLE_BAND_UP`] above, fractions of `height`, the animal's height) are grouped on
+/// the plane into feet ([`FOOT_CELL`] cells, neighbours joined, groups of a fair share).
+/// A foot's sole is its lowest point with another within [`SOLE_SUPPORT_M`] above it.
+/// Three or more soles: the plane is the lower support plane of the soles (every sole on
+/// or above it) under the centroid of the soles, as a body rests on the lowest of its
+/// feet (a foot whose bottom a camera's frame or an occlusion cut off ends higher and
+/// does not lift the plane). Two soles (feet standing in pairs seen as one group each):
+/// the plane through both, keeping the first plane's tilt across them. One: the first
+/// plane moved to it. Refined twice, the band following the plane. Returns the plane
+/// and the feet found; `None` when no foot is found.
+pub fn on_soles(raw: &[[f32; 3]], plane: [f64; 4], height: f64) -> Option<([f64; 4], usize)> {
+    let pts: Vec<Vector3<f64>> = raw
+        .iter()
+        .filter(|p| p.iter().all(|c| c.is_finite()))
+        .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .collect();
+    if !(height.is_finite() && height > 0.0) {
+        return None;
+    }
+    let first = Vector3::new(plane[0], plane[1], plane[2]);
+    let mut n = first;
+    let mut d = plane[3];
+    let mut feet = 0;
+    for _ in 0..3 {
+        let (e1, e2) = basis(&n);
+        let band: Vec<(Vector3<f64>, f64)> = pts
+            .iter()
+            .map(|p| (*p, n.dot(p) + d))
+            .filter(|(_, h)| *h >= -SOLE_BAND_DOWN * height && *h <= SOLE_BAND_UP * height)
+            .collect();
+        if band.is_empty() {
+            return None;
+        }
+        let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        for (i, (p, _)) in band.iter().enumerate() {
+            let key = (
+                (e1.dot(p) / FOOT_CELL).floor() as i64,
+                (e2.dot(p) / FOOT_CELL).floor() as i64,
+            );
+            cells.entry(key).or_default().push(i);
+        }
+        let keys: Vec<(i64, i64)> = cells.keys().copied().collect();
+        let index: HashMap<(i64, i64), usize> =
+            keys.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+        let mut parent: Vec<usize> = (0..keys.len()).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for (c, &(x, y)) in keys.iter().enumerate() {
+            for (dx, dy) in [(1, 0), (0, 1), (1, 1), (1, -1)] {
+                if let Some(&o) = index.get(&(x + dx, y + dy)) {
+                    let (a, b) = (root(&mut parent, c), root(&mut parent, o));
+                    if a != b {
+                        parent[a] = b;
+                    }
+                }
+            }
+        }
+        let mut groups: HashMap<usize, Vec<usize>> = HashMap::new();
+        for (c, k) in keys.iter().enumerate() {
+            let r = root(&mut parent, c);
+            groups.entry(r).or_default().extend(cells[k].iter().copied());
+        }
+        let min_points = MIN_GROUP_POINTS.max((MIN_FOOT_SHARE * band.len() as f64).ceil() as usize);
+        let mut soles: Vec<Vector3<f64>> = Vec::new();
+        for idx in groups.values().filter(|g| g.len() >= min_points) {
+            let mut by_h: Vec<(f64, Vector3<f64>)> = idx.iter().map(|&i| (band[i].1, band[i].0)).collect();
+            by_h.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let sole = (0..by_h.len().saturating_sub(1))
+                .find(|&i| by_h[i + 1].0 - by_h[i].0 <= SOLE_SUPPORT_M)
+                .map(|i| by_h[i].1);
+            soles.extend(sole);
+        }
+        if soles.is_empty() {
+            return None;
+        }
+        feet = soles.len();
+        let centre = soles.iter().sum::<Vector3<f64>>() / soles.len() as f64;
+        let mut next = None;
+        if soles.len() >= 3 {
+            // The lower support plane under the soles' centre.
+            let mut best: Option<(f64, Vector3<f64>, f64)> = None;
+            for i in 0..soles.len() {
+                for j in i + 1..soles.len() {
+                    for k in j + 1..soles.len() {
+                        let (a, b, c) = (soles[i], soles[j], soles[k]);
+                        let mut m = (b - a).cross(&(c - a));
+                        if m.norm() < 1e-9 {
+                            continue;
+                        }
+                        m = m.normalize();
+                        if m.dot(&n) < 0.0 {
+                            m = -m;
+                        }
+                        if m.dot(&first) < MAX_SOLE_TURN_DEG.to_radians().cos() {
+                            continue;
+                        }
+                        let dm = -m.dot(&a);
+                        if soles.iter().any(|s| m.dot(s) + dm < -1e-6) {
+                            continue;
+                        }
+                        let q = centre - m * (m.dot(&centre) + dm);
+                        let side = |u: Vector3<f64>, v: Vector3<f64>| (v - u).cross(&(q - u)).dot(&m);
+                        let (s1, s2, s3) = (side(a, b), side(b, c), side(c, a));
+                        let inside = (s1 >= 0.0 && s2 >= 0.0 && s3 >= 0.0)
+                            || (s1 <= 0.0 && s2 <= 0.0 && s3 <= 0.0);
+                        // Of several, the largest triangle (the feet farthest apart).
+                        let area = (b - a).cross(&(c - a)).norm();
+                        if inside && best.as_ref().is_none_or(|b| area > b.0) {
+                            best = Some((area, m, dm));
+                        }
+                    }
+                }
+            }
+            next = best.map(|(_, m, dm)| (m, dm));
+        }
+        if next.is_none() && soles.len() >= 2 {
+            // Through the two lowest-lying soles of the farthest pair, keeping the tilt
+            // across the line joining them.
+            let (mut a, mut b, mut far) = (soles[0], soles[1], 0.0);
+            for i in 0..soles.len() {
+                for j in i + 1..soles.len() {
+                    let dist = (soles[i] - soles[j]).norm();
+                    if dist > far {
+                        (a, b, far) = (soles[i], soles[j], dist);
+                    }
+                }
+            }
+            let line = (b - a).normalize();
+            let m = (n - line * line.dot(&n)).normalize();
+            if m.dot(&first) >= MAX_SOLE_TURN_DEG.to_radians().cos() {
+                let dm = -m.dot(&(0.5 * (a + b)));
+                // Every sole on or above it.
+                let low = soles.iter().map(|s| m.dot(s) + dm).fold(0.0, f64::min);
+                next = Some((m, dm - low));
+            }
+        }
+        let (m, dm) = next.unwrap_or_else(|| {
+            let low = soles.iter().map(|s| n.dot(s) + d).fold(f64::INFINITY, f64::min);
+            (n, d - low)
+        });
+        n = m;
+        d = dm;
+    }
+    Some(([n.x, n.y, n.z, d], feet))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
