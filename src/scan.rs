@@ -31,9 +31,11 @@
 //!    the centroid stands over, legs rising from them, the plane refitted through the
 //!    soles. The measurement's confidence is multiplied by `hooves.confidence`; a stance
 //!    on which the measurer finds no legs is refused with the `--up`/`--ground` error.
-//!    Not exact yet: the visible hoof bottoms lie 1-3 cm above the floor, unevenly, so
-//!    this ground is about 1 degree and a few centimetres off (heights about 2
-//!    percentage points off the floor measurement on the bull in `tests/scan.rs`).
+//!    The outlier filter thins the sparse hoof bottoms away, so the plane is then moved
+//!    (along its normal) onto the soles of the unfiltered points
+//!    ([`crate::stance::on_soles`]). Not exact yet: the tilt is up to about 3 degrees off,
+//!    so heights are 0.3 to 2 percentage points off the floor measurement (bull withers
+//!    0.34, hips 1.0 in `tests/scan.rs`; goal 0.5).
 //! 3. **Given.** `--ground a,b,c,d` is the ground plane in the world frame (its normal is
 //!    turned towards the animal, whichever sign it was given with). `--up x,y,z` is the up
 //!    direction: a floor is looked for with its normal within 10° of it (`floor` when
@@ -745,7 +747,13 @@ pub fn scan_points(
     params: &ScanParams,
 ) -> Result<ScanResult, ScanError> {
     let grounded = find_ground(points_world, hint, params)?;
-    let mut measurement = match measure::measure(&grounded.animal, species, &params.measure) {
+    // On a stance found without a floor, the measurer must find the legs it stands on
+    // (its legless fallback would measure a trunk lying on its side as well).
+    let mut measure_params = params.measure.clone();
+    if grounded.source == GroundSource::Hooves {
+        measure_params.legless = false;
+    }
+    let mut measurement = match measure::measure(&grounded.animal, species, &measure_params) {
         Ok(m) => m,
         // A stance the measurer cannot stand on (no legs where it looks for them) was
         // not the animal's ground after all.
@@ -1024,12 +1032,28 @@ pub fn find_ground(
                         .map(|p| n.dot(&to_f64(p)) + s.plane[3])
                         .collect();
                     let height = quantile(&mut h, 0.999);
+                    // Only the height is taken from the soles (the refined plane's height
+                    // under the animal's centroid); the stance keeps its orientation, which
+                    // the soles do not yet improve on every build.
                     let (plane, legs) = match on_soles(canonical.points(), s.plane, height) {
-                        Some((plane, feet)) => {
+                        Some((refined, feet)) => {
+                            let m = Vector3::new(refined[0], refined[1], refined[2]);
+                            let shift = animal_pts
+                                .iter()
+                                .map(|p| {
+                                    let q = to_f64(p);
+                                    (m.dot(&q) + refined[3]) - (n.dot(&q) + s.plane[3])
+                                })
+                                .sum::<f64>()
+                                / animal_pts.len().max(1) as f64;
                             notes.push(format!(
-                                "standing plane refined on the soles of {feet} feet (unfiltered points)"
+                                "standing plane moved {:.1} mm onto the soles of {feet} feet (unfiltered points)",
+                                -1e3 * shift
                             ));
-                            (plane, feet.max(s.legs))
+                            (
+                                [s.plane[0], s.plane[1], s.plane[2], s.plane[3] + shift],
+                                s.legs,
+                            )
                         }
                         None => (s.plane, s.legs),
                     };

@@ -502,12 +502,16 @@ pub fn on_soles(raw: &[[f32; 3]], plane: [f64; 4], height: f64) -> Option<([f64;
         let mut groups: HashMap<usize, Vec<usize>> = HashMap::new();
         for (c, k) in keys.iter().enumerate() {
             let r = root(&mut parent, c);
-            groups.entry(r).or_default().extend(cells[k].iter().copied());
+            groups
+                .entry(r)
+                .or_default()
+                .extend(cells[k].iter().copied());
         }
         let min_points = MIN_GROUP_POINTS.max((MIN_FOOT_SHARE * band.len() as f64).ceil() as usize);
         let mut soles: Vec<Vector3<f64>> = Vec::new();
         for idx in groups.values().filter(|g| g.len() >= min_points) {
-            let mut by_h: Vec<(f64, Vector3<f64>)> = idx.iter().map(|&i| (band[i].1, band[i].0)).collect();
+            let mut by_h: Vec<(f64, Vector3<f64>)> =
+                idx.iter().map(|&i| (band[i].1, band[i].0)).collect();
             by_h.sort_by(|a, b| a.0.total_cmp(&b.0));
             let sole = (0..by_h.len().saturating_sub(1))
                 .find(|&i| by_h[i + 1].0 - by_h[i].0 <= SOLE_SUPPORT_M)
@@ -543,7 +547,8 @@ pub fn on_soles(raw: &[[f32; 3]], plane: [f64; 4], height: f64) -> Option<([f64;
                             continue;
                         }
                         let q = centre - m * (m.dot(&centre) + dm);
-                        let side = |u: Vector3<f64>, v: Vector3<f64>| (v - u).cross(&(q - u)).dot(&m);
+                        let side =
+                            |u: Vector3<f64>, v: Vector3<f64>| (v - u).cross(&(q - u)).dot(&m);
                         let (s1, s2, s3) = (side(a, b), side(b, c), side(c, a));
                         let inside = (s1 >= 0.0 && s2 >= 0.0 && s3 >= 0.0)
                             || (s1 <= 0.0 && s2 <= 0.0 && s3 <= 0.0);
@@ -579,7 +584,10 @@ pub fn on_soles(raw: &[[f32; 3]], plane: [f64; 4], height: f64) -> Option<([f64;
             }
         }
         let (m, dm) = next.unwrap_or_else(|| {
-            let low = soles.iter().map(|s| n.dot(s) + d).fold(f64::INFINITY, f64::min);
+            let low = soles
+                .iter()
+                .map(|s| n.dot(s) + d)
+                .fold(f64::INFINITY, f64::min);
             (n, d - low)
         });
         n = m;

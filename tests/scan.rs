@@ -34,12 +34,23 @@ struct View {
 /// The rig of `make_scenarios rig3` (left, right, top cameras around a bull), or the
 /// same cameras around another animal.
 fn rig(species: &str, build: &str, animal_seed: i64) -> Result<(Vec<View>, Truth)> {
-    let common = [
+    rig_with(species, build, animal_seed, &[])
+}
+
+/// [`rig`] with more animal parameters (`animal.trunk`, `animal.mesh`, ...).
+fn rig_with(
+    species: &str,
+    build: &str,
+    animal_seed: i64,
+    extra: &[(&str, &str)],
+) -> Result<(Vec<View>, Truth)> {
+    let mut common = vec![
         ("species", species.to_string()),
         ("animal.build", build.to_string()),
         ("animal.seed", animal_seed.to_string()),
         ("animal.variation", "0.04".to_string()),
     ];
+    common.extend(extra.iter().map(|(k, v)| (*k, v.to_string())));
     let cameras: [&[(&str, &str)]; 3] = [
         &[
             ("seed", "41"),
@@ -361,7 +372,7 @@ fn rig_measures_the_same_in_any_world_frame() -> Result<()> {
 
 /// The floor cropped away, legs kept, in random frames: the ground from the hooves.
 #[test]
-#[ignore = "the stance search finds these grounds within about 1 degree, but the visible hoof bottoms lie 1-3 cm above the floor, unevenly, so the plane is several cm off (bull frame 0: 0.96 deg, 54 mm at the test's reference point)"]
+#[ignore = "the stance's tilt is still up to 2.8 degrees off (bull frame 0: 0.96 deg, 27.8 mm at the test's reference point; the height under the animal is within about 1.5 cm since the plane is moved onto the unfiltered soles)"]
 fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
     for (species, build, seed) in [
         ("cattle", "bull", 4),
@@ -397,7 +408,7 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
-#[ignore = "the hooves ground is not yet exact enough: bull withers 2.0 pp off the floor measurement (goal 0.5 pp); see floorless_clouds_stand_on_their_hooves"]
+#[ignore = "the hooves ground's tilt is not yet exact enough: bull withers 0.34 pp but hip height 1.0 pp off the floor measurement (goal 0.5 pp); see floorless_clouds_stand_on_their_hooves"]
 fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
     let params = ScanParams::default();
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {
@@ -481,8 +492,8 @@ fn legless(dir: &Path) -> Result<(PathBuf, Rigid)> {
 fn no_legs_no_floor_asks_for_up_or_ground() -> Result<()> {
     let dir = tmp()?;
     let (path, _) = legless(dir.path())?;
-    let (ok, _, err) = scan_bin(&[path.to_str().context("utf-8")?])?;
-    assert!(!ok);
+    let (ok, out, err) = scan_bin(&[path.to_str().context("utf-8")?])?;
+    assert!(!ok, "{out}");
     assert!(err.contains("cannot find the ground"), "{err}");
     assert!(err.contains("--up") && err.contains("--ground"), "{err}");
     Ok(())
@@ -491,7 +502,6 @@ fn no_legs_no_floor_asks_for_up_or_ground() -> Result<()> {
 /// With `--ground` the legless animal measures again, within 0.5 percentage points of
 /// the animal measured on its floor.
 #[test]
-#[ignore = "the measurer needs the two leg columns to place its windows; an animal cropped above its legs is not measured yet"]
 fn no_legs_no_floor_measures_with_ground_given() -> Result<()> {
     let dir = tmp()?;
     let (path, world_from_barn) = legless(dir.path())?;
@@ -517,7 +527,8 @@ fn no_legs_no_floor_measures_with_ground_given() -> Result<()> {
     )?;
     assert_eq!(given.grounded.source, GroundSource::Given);
     let (angle, offset) = plane_error(given.grounded.plane_world, floor);
-    assert!(angle < 1e-6 && offset < 1e-6);
+    // (acos resolves about 1e-6 degrees near 0.)
+    assert!(angle < 1e-4 && offset < 1e-6, "{angle} deg {offset} m");
     // Heights: the legs are gone, the trunk is the same.
     let (g, w) = (given.body_size(), with_floor.body_size());
     for (a, b, t) in [
@@ -526,7 +537,12 @@ fn no_legs_no_floor_measures_with_ground_given() -> Result<()> {
         (g.body_length_m, w.body_length_m, truth.body_length),
         (g.heart_girth_m, w.heart_girth_m, truth.heart_girth),
     ] {
-        assert!((a - b).abs() / t <= 0.005, "{a} vs {b}");
+        // Both NaN: unobservable in both (the rig's bull's girth section is not seen on
+        // both sides).
+        assert!(
+            (a.is_nan() && b.is_nan()) || (a - b).abs() / t <= 0.005,
+            "{a} vs {b}"
+        );
     }
     // The same through the command line, as JSON on the last line.
     let ground = floor.map(|v| v.to_string()).join(",");

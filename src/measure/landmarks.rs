@@ -24,6 +24,7 @@
 //!    hips. Body length is their distance.
 
 use super::axis::{principal, Principal};
+use super::legless;
 use super::profile::{
     cap_extreme, cap_top, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
     Column, Sz,
@@ -202,22 +203,46 @@ pub fn measure_points(
 
     // 3. Legs.
     let columns = leg_columns(&body, height);
-    if columns.len() < 2 {
-        return Err(MeasureError::NoTrunk(format!(
-            "{} column(s) of points between {:.2} and {:.2} m where the legs should be; two (front and hind legs) are needed",
-            columns.len(),
-            super::profile::LEG_BAND[0] * height,
-            super::profile::LEG_BAND[1] * height
-        )));
-    }
-    let (mut lo, mut hi) = if columns[0].centre() < columns[1].centre() {
-        (columns[0], columns[1])
+    // No legs in the cloud: the fallback places virtual columns from the trunk's own
+    // shape (super::legless), with its own head-end decision.
+    let legless = if columns.len() < 2 && params.legless {
+        Some(legless::trunk_legs(&body, height).ok_or_else(|| {
+            MeasureError::NoTrunk(format!(
+                "{} column(s) of points between {:.2} and {:.2} m where the legs should be; two (front and hind legs) are needed",
+                columns.len(),
+                super::profile::LEG_BAND[0] * height,
+                super::profile::LEG_BAND[1] * height
+            ))
+        })?)
     } else {
-        (columns[1], columns[0])
+        None
+    };
+    let pair = match &legless {
+        Some(l) => [l.front, l.hind],
+        None if columns.len() >= 2 => [columns[0], columns[1]],
+        None => {
+            return Err(MeasureError::NoTrunk(format!(
+                "{} column(s) of points between {:.2} and {:.2} m where the legs should be; two (front and hind legs) are needed",
+                columns.len(),
+                super::profile::LEG_BAND[0] * height,
+                super::profile::LEG_BAND[1] * height
+            )))
+        }
+    };
+    let (mut lo, mut hi) = if pair[0].centre() < pair[1].centre() {
+        (pair[0], pair[1])
+    } else {
+        (pair[1], pair[0])
     };
 
     // 4. Head end.
-    let head = head_end(&body, &lo, &hi, height);
+    let head = match &legless {
+        Some(l) => HeadEnd {
+            sign: l.head_sign,
+            support: l.head_support,
+        },
+        None => head_end(&body, &lo, &hi, height),
+    };
     if head.sign < 0.0 {
         frame.forward = [-frame.forward[0], -frame.forward[1]];
         frame.left = [-frame.left[0], -frame.left[1]];
@@ -241,6 +266,16 @@ pub fn measure_points(
     }
     let mut notes = Vec::new();
     let mut confidence = 0.6 + 0.4 * head.support;
+    if let Some(l) = &legless {
+        confidence *= legless::LEGLESS_CONFIDENCE;
+        notes.push(format!(
+            "no leg columns: windows placed from the trunk ({:.2} m long) by body proportion (legs assumed {:.2} and {:.2} trunk lengths from its ends): confidence x {}",
+            l.trunk.1 - l.trunk.0,
+            legless::FRONT_FROM_END,
+            legless::HIND_FROM_END,
+            legless::LEGLESS_CONFIDENCE
+        ));
+    }
     if head.support < 0.5 {
         notes.push(format!(
             "head end weakly supported ({:.2}): the two ends overhang their legs alike",

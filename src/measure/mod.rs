@@ -12,6 +12,7 @@
 //! | body axis, head end | [`axis`] | PCA of the trunk's ground projection; the head end by the neck/head cue |
 //! | profiles | [`profile`] | thin slices along the axis: dorsal line, ventral line, widths, leg columns |
 //! | landmarks | [`landmarks`] | extrema of the profiles in windows scaled by the trunk length |
+//! | no legs | [`legless`] | a fallback: virtual leg columns from the trunk's shape, by body proportion |
 //! | sections | [`section`] | girth and rump sections, completed by left/right symmetry |
 //! | weight | [`weight`] | published girth/length formulas per species (an estimate) |
 //!
@@ -32,6 +33,7 @@
 
 pub mod axis;
 pub mod landmarks;
+pub mod legless;
 pub mod profile;
 pub mod section;
 pub mod weight;
@@ -81,6 +83,7 @@ pub enum MeasureError {
 /// | `pin_drop` | 0.3 | pin bone this fraction of the chest depth below the hips |
 /// | `both_sides_coverage` | 0.6 | a section seen on both sides covers at least this fraction of directions |
 /// | `weight` | Schaeffer; Canul-Solis | see [`weight`] |
+/// | `legless` | true | without leg columns, windows from the trunk ([`legless`]) |
 ///
 /// `shoulder_drop` and `pin_drop` are body proportions: the point of shoulder sits about
 /// half-way down the chest, the pin bones a little below the hips. They locate the two
@@ -100,6 +103,11 @@ pub struct MeasureParams {
     pub pin_drop: f64,
     pub both_sides_coverage: f64,
     pub weight: weight::WeightParams,
+    /// Without leg columns, place the windows from the trunk's own shape
+    /// ([`legless`], lower confidence); false: refuse with [`MeasureError::NoTrunk`]
+    /// (`scan` does, to test whether a stance found without a floor carries legs). Not a
+    /// node parameter: true unless a caller sets it.
+    pub legless: bool,
 }
 
 impl Default for MeasureParams {
@@ -117,6 +125,7 @@ impl Default for MeasureParams {
             pin_drop: 0.3,
             both_sides_coverage: 0.6,
             weight: weight::WeightParams::default(),
+            legless: true,
         }
     }
 }
@@ -176,6 +185,7 @@ impl MeasureParams {
             pin_drop: ranged("measure.pin_drop", 0.0, 1.0)?,
             both_sides_coverage: ranged("measure.both_sides_coverage", 0.0, 1.0)?,
             weight: weight::WeightParams::from_params(p)?,
+            legless: true,
         })
     }
 }
