@@ -12,6 +12,7 @@
 //! | body axis, head end | [`axis`] | PCA of the trunk's ground projection; the head end by the neck/head cue |
 //! | profiles | [`profile`] | thin slices along the axis: dorsal line, ventral line, widths, leg columns |
 //! | landmarks | [`landmarks`] | extrema of the profiles in windows scaled by the trunk length |
+//! | no legs | [`legless`] | a fallback: virtual leg columns from the trunk's shape, by body proportion |
 //! | sections | [`section`] | girth and rump sections, completed by left/right symmetry |
 //! | weight | [`weight`] | published girth/length formulas per species (an estimate) |
 //!
@@ -32,6 +33,7 @@
 
 pub mod axis;
 pub mod landmarks;
+pub mod legless;
 pub mod profile;
 pub mod section;
 pub mod weight;
@@ -79,6 +81,7 @@ pub enum MeasureError {
 /// | `section_half` | 0.3 | half thickness of a section slab, front-leg thicknesses |
 /// | `both_sides_coverage` | 0.6 | a section seen on both sides covers at least this fraction of directions |
 /// | `weight` | Schaeffer; Canul-Solis | see [`weight`] |
+/// | `legless` | true | without leg columns, windows from the trunk ([`legless`]) |
 ///
 /// No body proportion places a landmark: the point of shoulder is the front's extreme
 /// below the neck and the pin bone the rear's extreme, both found on the surface.
@@ -94,6 +97,11 @@ pub struct MeasureParams {
     pub section_half: f64,
     pub both_sides_coverage: f64,
     pub weight: weight::WeightParams,
+    /// Without leg columns, place the windows from the trunk's own shape
+    /// ([`legless`], lower confidence); false: refuse with [`MeasureError::NoTrunk`]
+    /// (`scan` does, to test whether a stance found without a floor carries legs). Not a
+    /// node parameter: true unless a caller sets it.
+    pub legless: bool,
 }
 
 impl Default for MeasureParams {
@@ -109,6 +117,7 @@ impl Default for MeasureParams {
             section_half: 0.3,
             both_sides_coverage: 0.6,
             weight: weight::WeightParams::default(),
+            legless: true,
         }
     }
 }
@@ -166,6 +175,7 @@ impl MeasureParams {
             section_half: ranged("measure.section_half", 0.0, 5.0)?,
             both_sides_coverage: ranged("measure.both_sides_coverage", 0.0, 1.0)?,
             weight: weight::WeightParams::from_params(p)?,
+            legless: true,
         })
     }
 }
