@@ -8,19 +8,43 @@
 //! `min_view_points` points; offline, also at the end of the input). A view whose registration fails is logged as a warning
 //! and left out. See `livestock_perception::register::stitch`.
 //!
-//! Rig mode (N camera topics paired by stamp, extrinsics from /tf_static) exists in the
-//! library (`ApproximateSync`, `stitch_rig`) but not in this node yet: the node runtime
-//! has one input per node. `mode:=rig` is refused at start-up with that reason.
+//! Rig mode (`mode:=rig`): subscribes the clouds of `rig.topics` (one per camera, each in
+//! its camera's frame) and `/tf_static`; pairs the clouds by stamp within
+//! `rig.sync_tolerance_s`; moves each view into `rig.world_frame` by its camera's
+//! extrinsics (the transforms `rig.world_frame -> frame_id` on /tf_static, which
+//! camera_driver publishes, or `rig.extrinsics_file`), crops it to `rig.crop`, refines
+//! every view after the first by ICP onto the views before it, merges (voxel grid, MLS)
+//! and publishes the model on `animal/model` in the world frame, once per set. A view
+//! whose registration fails is logged and left out. See
+//! `livestock_perception::register::rig`.
 
 use livestock_perception::cloud::Cloud;
 use livestock_perception::msg::{PointCloud2, RosMessage};
-use livestock_perception::node::{self, qos, NodeInfo, Outbox, Port, Processor};
+use livestock_perception::node::{
+    self, qos, Incoming, InputTopic, MultiProcessor, NodeInfo, Outbox, Port,
+};
 use livestock_perception::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
 };
 use livestock_perception::register::stitch::{SequenceParams, SequenceStitcher, ViewOutcome};
+use livestock_perception::register::rig::{
+    Extrinsics, RigError, RigOutput, RigParams, RigStitcher, ViewReport,
+};
 use livestock_perception::register::{param_specs as icp_specs, IcpParams, MlsParams};
+use std::path::Path;
 use std::process::ExitCode;
+
+/// The node's worker: one of the two modes.
+enum Worker {
+    Sequence(Stitcher),
+    Rig(Rig),
+}
+
+struct Rig {
+    stitcher: RigStitcher,
+    topics: Vec<String>,
+    log: livestock_perception::node::log::Logger,
+}
 
 struct Stitcher {
     stitcher: SequenceStitcher,
@@ -43,7 +67,7 @@ fn animal(cloud: &Cloud) -> Vec<[f32; 3]> {
     }
 }
 
-impl Processor for Stitcher {
+impl Stitcher {
     fn process(&mut self, cloud: Cloud, out: &mut Outbox) -> Result<(), String> {
         let points = animal(&cloud);
         self.frame_id.clone_from(&cloud.frame_id);
@@ -69,6 +93,108 @@ impl Processor for Stitcher {
     }
 }
 
+impl Rig {
+    /// Publishes a stitched set and logs what happened to each view; an error when a
+    /// view was left out (logged by the runtime as a warning).
+    fn publish(&self, output: RigOutput, out: &mut Outbox) -> Result<(), String> {
+        out.cloud("model", &output.model).map_err(|e| e.to_string())?;
+        let mut skipped = Vec::new();
+        let mut merged = Vec::new();
+        for (k, v) in output.views.iter().enumerate() {
+            let topic = self.topics.get(k).map_or("?", String::as_str);
+            match v {
+                ViewReport::Reference { points } => merged.push(format!("{topic}: {points} points (reference)")),
+                ViewReport::Merged {
+                    points,
+                    correction_m,
+                    correction_deg,
+                } => merged.push(format!(
+                    "{topic}: {points} points, ICP correction {:.1} mm {correction_deg:.2} deg",
+                    correction_m * 1e3
+                )),
+                ViewReport::Skipped(e) => skipped.push(format!("{topic}: {e}")),
+            }
+        }
+        self.log.debug(format!(
+            "model of {} points: {}",
+            output.model.len(),
+            merged.join("; ")
+        ));
+        if skipped.is_empty() {
+            Ok(())
+        } else {
+            Err(format!(
+                "view left out of the model: {} (the model of the other views was published)",
+                skipped.join("; ")
+            ))
+        }
+    }
+
+    fn results(&self, results: Vec<Result<RigOutput, RigError>>, out: &mut Outbox) -> Result<(), String> {
+        let mut errors = Vec::new();
+        for r in results {
+            match r {
+                Ok(output) => {
+                    if let Err(e) = self.publish(output, out) {
+                        errors.push(e);
+                    }
+                }
+                Err(e) => errors.push(format!("set dropped: {e}")),
+            }
+        }
+        if errors.is_empty() {
+            Ok(())
+        } else {
+            Err(errors.join("; "))
+        }
+    }
+}
+
+impl MultiProcessor for Worker {
+    fn inputs(&self) -> Vec<InputTopic> {
+        match self {
+            Worker::Sequence(_) => vec![InputTopic::cloud("clusters")],
+            Worker::Rig(rig) => {
+                let mut inputs: Vec<InputTopic> =
+                    rig.topics.iter().map(InputTopic::cloud).collect();
+                inputs.push(InputTopic::tf_static());
+                inputs
+            }
+        }
+    }
+
+    fn process(&mut self, input: usize, message: Incoming, out: &mut Outbox) -> Result<(), String> {
+        match (self, message) {
+            (Worker::Sequence(s), Incoming::Cloud(cloud)) => s.process(cloud, out),
+            (Worker::Rig(rig), Incoming::Transforms(tf)) => {
+                let (learned, ignored) = rig.stitcher.add_transforms(&tf);
+                if !learned.is_empty() {
+                    rig.log.info(format!("extrinsics of {} from /tf_static", learned.join(", ")));
+                }
+                for i in ignored {
+                    rig.log.debug(format!("transform ignored: {i}"));
+                }
+                let done = rig.stitcher.retry();
+                rig.results(done, out)
+            }
+            (Worker::Rig(rig), Incoming::Cloud(cloud)) => match rig.stitcher.add_cloud(input, cloud) {
+                Ok(Some(output)) => rig.publish(output, out),
+                Ok(None) => Ok(()),
+                Err(e @ RigError::NoExtrinsics(_)) => Err(format!("set held: {e}")),
+                Err(e) => Err(format!("set dropped: {e}")),
+            },
+            (_, Incoming::Transforms(_)) => Ok(()),
+        }
+    }
+
+    fn finish(&mut self, out: &mut Outbox) -> Result<(), String> {
+        match self {
+            Worker::Sequence(s) => s.finish(out),
+            Worker::Rig(_) => Ok(()),
+        }
+    }
+}
+
 const RANGES: [(&str, ParamRange); 5] = [
     ("views", int_range(1, 100_000)),
     ("min_view_points", int_range(0, 100_000_000)),
@@ -83,7 +209,36 @@ fn specs() -> Vec<ParamSpec> {
         ParamSpec::new(
             "mode",
             ParamValue::String("sequence".into()),
-            "sequence (views of a walk from one camera); rig is not yet supported by this node",
+            "sequence (views of a walk from one camera, on clusters) or rig (simultaneous views of rig.topics, extrinsics from /tf_static or rig.extrinsics_file)",
+        ),
+        ParamSpec::new(
+            "rig.topics",
+            ParamValue::StringArray(vec![
+                "top/points_filtered".into(),
+                "left/points_filtered".into(),
+                "right/points_filtered".into(),
+            ]),
+            "rig: the cameras' cloud topics (each in its camera frame); the first is the reference the others are refined onto",
+        ),
+        ParamSpec::new(
+            "rig.sync_tolerance_s",
+            ParamValue::Double(0.02),
+            "rig: clouds whose stamps lie within this are one set, s",
+        ),
+        ParamSpec::new(
+            "rig.world_frame",
+            ParamValue::String("barn".into()),
+            "rig: the world frame (parent of the cameras' transforms on /tf_static) and frame of the model",
+        ),
+        ParamSpec::new(
+            "rig.extrinsics_file",
+            ParamValue::String(String::new()),
+            "rig: YAML file of the cameras' world_from_camera (cameras: {frame: {translation: [x,y,z], rotation: [qx,qy,qz,qw]}}); empty: /tf_static only",
+        ),
+        ParamSpec::new(
+            "rig.crop",
+            ParamValue::DoubleArray(vec![-1e3, 1e3, -1e3, 1e3, -1e3, 1e3]),
+            "rig: world box [x_min, x_max, y_min, y_max, z_min, z_max] each view is cropped to (floor and walls out), m",
         ),
         ParamSpec::new(
             "views",
@@ -123,15 +278,77 @@ fn specs() -> Vec<ParamSpec> {
     specs
 }
 
-fn build(p: &Params) -> Result<Stitcher, ParamError> {
-    let mode = p.string("mode")?;
-    if mode != "sequence" {
-        return Err(ParamError::Invalid {
-            name: "mode".into(),
-            reason: "must be sequence (rig mode needs several inputs, which this node does not take yet)".into(),
-            value: mode.into(),
-        });
+fn invalid(name: &str, reason: impl Into<String>, value: impl Into<String>) -> ParamError {
+    ParamError::Invalid {
+        name: name.into(),
+        reason: reason.into(),
+        value: value.into(),
     }
+}
+
+fn build(p: &Params) -> Result<Worker, ParamError> {
+    match p.string("mode")? {
+        "sequence" => build_sequence(p).map(Worker::Sequence),
+        "rig" => build_rig(p).map(Worker::Rig),
+        other => Err(invalid("mode", "must be sequence or rig", other)),
+    }
+}
+
+fn build_rig(p: &Params) -> Result<Rig, ParamError> {
+    let topics: Vec<String> = p.strings("rig.topics")?.to_vec();
+    if topics.len() < 2 {
+        return Err(invalid("rig.topics", "must list at least two cloud topics", format!("{topics:?}")));
+    }
+    if let Some(t) = topics.iter().find(|t| t.trim().is_empty()) {
+        return Err(invalid("rig.topics", "a topic name is empty", format!("'{t}'")));
+    }
+    let tolerance = p.f64("rig.sync_tolerance_s")?;
+    if !(tolerance.is_finite() && (0.0..=10.0).contains(&tolerance)) {
+        return Err(invalid("rig.sync_tolerance_s", "must be in [0, 10] s", tolerance.to_string()));
+    }
+    let world_frame = p.string("rig.world_frame")?.trim_start_matches('/').to_string();
+    if world_frame.is_empty() {
+        return Err(invalid("rig.world_frame", "must not be empty", "''"));
+    }
+    let crop: [f64; 6] = match p.f64s("rig.crop")? {
+        c if c.len() == 6 && c.iter().all(|v| !v.is_nan()) && c[0] < c[1] && c[2] < c[3] && c[4] < c[5] => {
+            [c[0], c[1], c[2], c[3], c[4], c[5]]
+        }
+        c => {
+            return Err(invalid(
+                "rig.crop",
+                "must be six numbers [x_min, x_max, y_min, y_max, z_min, z_max], each min below its max",
+                format!("{c:?}"),
+            ))
+        }
+    };
+    let params = RigParams {
+        streams: topics.len(),
+        tolerance_ns: (tolerance * 1e9).round() as i64,
+        world_frame: world_frame.clone(),
+        crop,
+        icp: IcpParams::from_params(p, "icp.")?,
+        voxel_leaf_m: p.f64("voxel_leaf")?,
+        mls: MlsParams {
+            search_radius_m: p.f64("mls.search_radius")?,
+            polynomial_order: p.usize("mls.polynomial_order")?,
+        },
+    };
+    let mut stitcher = RigStitcher::new(params).map_err(|e| invalid("icp", e.to_string(), ""))?;
+    let file = p.string("rig.extrinsics_file")?;
+    if !file.is_empty() {
+        let extrinsics = Extrinsics::read(Path::new(file), &world_frame)
+            .map_err(|e| invalid("rig.extrinsics_file", e, file))?;
+        stitcher.set_extrinsics(&extrinsics);
+    }
+    Ok(Rig {
+        stitcher,
+        topics,
+        log: livestock_perception::node::log::process_logger(),
+    })
+}
+
+fn build_sequence(p: &Params) -> Result<Stitcher, ParamError> {
     let icp: IcpParams = IcpParams::from_params(p, "icp.")?;
     let params = SequenceParams {
         icp,
@@ -165,18 +382,18 @@ fn info() -> NodeInfo {
             topic: "clusters",
             type_name: PointCloud2::TYPE_NAME,
             qos: qos::CLOUD_IN,
-            description: "the segmenter's clusters (ground frame, uint32 label, animal = 0)",
+            description: "sequence mode: the segmenter's clusters (ground frame, uint32 label, animal = 0); rig mode reads rig.topics and /tf_static",
         }],
         outputs: vec![Port {
             key: "model",
             topic: "animal/model",
             type_name: PointCloud2::TYPE_NAME,
             qos: qos::CLOUD_OUT,
-            description: "the stitched animal model (frame of its first view), after `views` views or when the animal leaves",
+            description: "the stitched model: sequence, frame of its first view, after `views` views or when the animal leaves; rig, rig.world_frame, once per set",
         }],
     }
 }
 
 fn main() -> ExitCode {
-    node::main_processor(info(), build)
+    node::main_multi(info(), build)
 }

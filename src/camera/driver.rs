@@ -6,6 +6,12 @@
 //! measured on the generated animal's surface ([`super::truth`]), on `truth/body_size`
 //! with the frame's stamp, in the ground frame [`TRUTH_FRAME_ID`] (z up, floor z = 0).
 //!
+//! The driver publishes its own pose once, on `/tf_static` (transient local, as
+//! `static_transform_publisher`): parent `tf.parent_frame` (the barn frame, x along the
+//! barn, z up, floor z = 0), child `frame_id`, from `camera.position` and
+//! `camera.yaw_deg`/`pitch_deg`/`roll_deg`; a rig's stitcher takes its extrinsics from
+//! it. It goes out with the first frame (again after a parameter change).
+//!
 //! Header stamps: on DDS the wall-clock time at which the frame is captured; offline
 //! (`--output`) a fixed start, [`OFFLINE_START_NS`], plus `i / rate_hz` for frame `i`,
 //! so two offline runs with the same parameters write identical bytes.
@@ -18,7 +24,7 @@ use super::shapes::Vec3;
 use super::sim::{SimConfig, Simulator, DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_YAW_DEG};
 use crate::cloud::Cloud;
 use crate::io;
-use crate::msg::{BodySize, PointCloud2, RosMessage};
+use crate::msg::{BodySize, Header, PointCloud2, RosMessage, TfMessage, Time, Transform, TransformStamped};
 use crate::node::{args, qos, NodeInfo, Outbox, Port, Source};
 use crate::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
@@ -32,6 +38,9 @@ pub const OUTPUT: &str = "points";
 
 /// The ground-truth output port.
 pub const TRUTH: &str = "truth";
+
+/// The static transform output port (`/tf_static`).
+pub const TF_STATIC: &str = "tf_static";
 
 /// `header.frame_id` of the truth: the barn's ground frame (z up, floor at z = 0).
 pub const TRUTH_FRAME_ID: &str = "ground";
@@ -62,6 +71,7 @@ pub fn info() -> NodeInfo {
             p("files.paths", V::StringArray(Vec::new()), "cloud files and/or directories (their .pcd/.ply/.txt files, by name), one frame each"),
             p("files.loop", V::Bool(false), "start over after the last file"),
             p("frame_id", V::String("camera_optical_frame".into()), "header.frame_id of the clouds"),
+            p("tf.parent_frame", V::String("barn".into()), "parent frame of the camera's pose on /tf_static (the barn frame of camera.position); empty: publish no transform"),
             p("width", V::Integer(176), "image width, pixels"),
             p("height", V::Integer(132), "image height, pixels"),
             p("fov_h_deg", V::Double(60.0), "horizontal field of view, degrees, in (0, 180)"),
@@ -111,6 +121,13 @@ pub fn info() -> NodeInfo {
                 type_name: BodySize::TYPE_NAME,
                 qos: qos::MEASUREMENT,
                 description: "sim only: ground truth of each frame's animal, measured on its surface (frame ground, same stamp)",
+            },
+            Port {
+                key: TF_STATIC,
+                topic: crate::msg::TF_STATIC_TOPIC,
+                type_name: TfMessage::TYPE_NAME,
+                qos: qos::TF_STATIC_OUT,
+                description: "the camera's pose: tf.parent_frame -> frame_id, once (transient local)",
             },
         ],
     }
@@ -193,6 +210,8 @@ pub struct CameraDriver {
     limit: Option<u64>,
     produced: u64,
     frame_id: String,
+    /// The camera's pose (parent `tf.parent_frame`, child `frame_id`), until sent.
+    tf: Option<TransformStamped>,
     clock: Clock,
     period: Duration,
 }
@@ -521,6 +540,22 @@ pub fn build(params: &Params, offline: bool) -> Result<CameraDriver, ParamError>
     }
     // Checked whatever the source, so a bad value never waits for a source switch.
     let config = sim_config(params)?;
+    let parent = params.string("tf.parent_frame")?;
+    if parent == frame_id {
+        return Err(invalid(
+            "tf.parent_frame",
+            "must differ from frame_id",
+            format!("'{parent}'"),
+        ));
+    }
+    let tf = (!parent.is_empty()).then(|| TransformStamped {
+        header: Header {
+            stamp: Time::default(),
+            frame_id: parent.to_string(),
+        },
+        child_frame_id: frame_id.clone(),
+        transform: Transform::from_isometry(&world_from_camera(&config.pose)),
+    });
     let source = params.string("source")?;
     let frames = match source {
         "sim" => Frames::Sim(Box::new(Simulator::new(config))),
@@ -557,6 +592,7 @@ pub fn build(params: &Params, offline: bool) -> Result<CameraDriver, ParamError>
         limit,
         produced: 0,
         frame_id,
+        tf,
         clock: if offline {
             Clock::Fixed {
                 start_ns: OFFLINE_START_NS,
@@ -640,10 +676,27 @@ impl CameraDriver {
     }
 }
 
+/// A camera pose (optical frame in the barn) as `barn_from_optical`.
+pub fn world_from_camera(pose: &Pose) -> nalgebra::Isometry3<f64> {
+    let rotation = nalgebra::UnitQuaternion::from_matrix(&pose.rotation);
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(pose.position.x, pose.position.y, pose.position.z),
+        rotation,
+    )
+}
+
 impl Source for CameraDriver {
     fn next_frame(&mut self, out: &mut Outbox) -> Result<bool, String> {
         match self.next_with_truth()? {
             Some((cloud, truth)) => {
+                if let Some(mut tf) = self.tf.take() {
+                    tf.header.stamp = Time::from_ns(cloud.stamp_ns);
+                    let msg = TfMessage {
+                        transforms: vec![tf],
+                    };
+                    out.message(TF_STATIC, cloud.stamp_ns, &msg)
+                        .map_err(|e| e.to_string())?;
+                }
                 out.cloud(OUTPUT, &cloud).map_err(|e| e.to_string())?;
                 if let Some(t) = truth {
                     out.message(TRUTH, cloud.stamp_ns, &t)

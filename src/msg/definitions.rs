@@ -329,6 +329,34 @@ MeshTriangle[] triangles
 geometry_msgs/Point[] vertices
 ";
 
+/// `geometry_msgs/msg/Transform`.
+pub const TRANSFORM: &str = "\
+# This represents the transform between two coordinate frames in free space.
+
+Vector3 translation
+Quaternion rotation
+";
+
+/// `geometry_msgs/msg/TransformStamped`.
+pub const TRANSFORM_STAMPED: &str = "\
+# This expresses a transform from coordinate frame header.frame_id
+# to the coordinate frame child_frame_id at the time of header.stamp
+
+# The frame id in the header is used as the reference frame of this transform.
+std_msgs/Header header
+
+# The frame id of the child frame to which this transform points.
+string child_frame_id
+
+# Translation and rotation in 3-dimensions of child_frame_id from header.frame_id.
+Transform transform
+";
+
+/// `tf2_msgs/msg/TFMessage`.
+pub const TF_MESSAGE: &str = "\
+geometry_msgs/TransformStamped[] transforms
+";
+
 /// `livestock_perception/msg/BodySize`, from `msg/BodySize.msg`.
 pub const BODY_SIZE: &str = include_str!("../../msg/BodySize.msg");
 
@@ -362,4 +390,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("vision_msgs/msg/Detection3DArray", DETECTION3D_ARRAY),
     ("shape_msgs/msg/MeshTriangle", MESH_TRIANGLE),
     ("shape_msgs/msg/Mesh", SHAPE_MESH),
+    ("geometry_msgs/msg/Transform", TRANSFORM),
+    ("geometry_msgs/msg/TransformStamped", TRANSFORM_STAMPED),
+    ("tf2_msgs/msg/TFMessage", TF_MESSAGE),
 ];

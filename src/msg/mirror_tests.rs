@@ -337,6 +337,9 @@ fn every_mirror_matches_its_definition() {
         detections: vec![detection],
         ..Detection3DArray::default()
     });
+    check(&TfMessage {
+        transforms: vec![TransformStamped::default()],
+    });
     check(&shape::Mesh {
         triangles: vec![shape::MeshTriangle::default()],
         vertices: vec![Point::default()],

@@ -17,6 +17,7 @@ pub mod marker;
 pub mod point_cloud2;
 pub mod schema;
 pub mod shape;
+pub mod tf;
 pub mod vision;
 pub mod yaml;
 
@@ -30,6 +31,7 @@ pub use marker::{
     ColorRGBA, CompressedImage, Duration, Marker, MarkerArray, MeshFile, Point, Pose, Quaternion,
     UVCoordinate, Vector3,
 };
+pub use tf::{TfMessage, Transform, TransformStamped, TF_STATIC_TOPIC};
 pub use vision::{
     BoundingBox3D, Covariance, Detection3D, Detection3DArray, ObjectHypothesis,
     ObjectHypothesisWithPose, PoseWithCovariance,

@@ -7,10 +7,13 @@
 
 use super::log::LogSink;
 use super::params::{ParamValue, Params};
-use super::{args::LogLevel, Build, Outbox, Processor, Setup, Shutdown, Source};
+use super::{
+    args::LogLevel, checked_inputs, Build, Incoming, MultiProcessor, Outbox, Processor, Setup,
+    Shutdown, Source,
+};
 use crate::bag::{Durability, History, Qos, Reliability};
 use crate::cloud::Cloud;
-use crate::msg::{PointCloud2, CDR_LE_HEADER};
+use crate::msg::{PointCloud2, RosMessage, TfMessage, CDR_LE_HEADER};
 use anyhow::{anyhow, bail, Context as _, Result};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::dds::rustdds::{policy, QosPolicies, QosPolicyBuilder, TopicKind};
@@ -419,6 +422,26 @@ impl Waiter {
         })
     }
 
+    /// A waiter on no subscription yet ([`Waiter::watch`] adds them).
+    pub fn empty() -> Result<Waiter> {
+        Ok(Waiter {
+            poll: Poll::new().context("cannot create a poller")?,
+            events: Events::with_capacity(16),
+        })
+    }
+
+    /// Watches one more subscription.
+    pub fn watch<T: DeserializeOwned + 'static>(
+        &mut self,
+        sub: &mut Subscription<T>,
+        token: usize,
+    ) -> Result<()> {
+        self.poll
+            .registry()
+            .register(sub, Token(token), Interest::READABLE)
+            .context("cannot watch the subscription")
+    }
+
     /// Blocks until the subscription may have data or `timeout` passes.
     pub fn wait(&mut self, timeout: Duration) {
         // An interrupted poll (a signal) simply returns early.
@@ -714,6 +737,171 @@ pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()>
     setup
         .log
         .info(format!("shutting down after {frames} frame(s)"));
+    Ok(())
+}
+
+/// One subscription of a multi-input node, of one of the types it can take.
+enum AnySubscription {
+    Cloud(Subscription<PointCloud2>),
+    Transforms(Subscription<TfMessage>),
+}
+
+impl AnySubscription {
+    /// Everything received so far, in arrival order; a sample that does not decode is
+    /// logged and dropped.
+    fn drain(&mut self, topic: &str, setup: &Setup, into: &mut Vec<Incoming>) {
+        loop {
+            let next = match self {
+                AnySubscription::Cloud(sub) => match sub.take() {
+                    Ok(Some((msg, _))) => Cloud::try_from(&msg)
+                        .map(Incoming::Cloud)
+                        .map_err(|e| e.to_string()),
+                    Ok(None) => return,
+                    Err(e) => Err(format!("{e:?}")),
+                },
+                AnySubscription::Transforms(sub) => match sub.take() {
+                    Ok(Some((msg, _))) => Ok(Incoming::Transforms(msg)),
+                    Ok(None) => return,
+                    Err(e) => Err(format!("{e:?}")),
+                },
+            };
+            match next {
+                Ok(m) => into.push(m),
+                Err(e) => setup
+                    .log
+                    .warn(format!("dropped a sample on {topic}: {e}")),
+            }
+        }
+    }
+}
+
+/// Serves a multi-input processor on DDS until Ctrl-C or SIGTERM: one subscription per
+/// input, messages handed over in arrival order with their input's index. As for a
+/// single-input processor, the subscriptions are made once the first output has a
+/// reader (or half of `wait_for_readers` passed), and the first messages are held a
+/// moment when it has none yet.
+pub fn run_multi<P: MultiProcessor>(setup: &Setup, build: Build<P>) -> Result<()> {
+    let shutdown = Shutdown::global();
+    let mut worker = build(&setup.params)?;
+    let inputs = checked_inputs(&worker).map_err(|e| anyhow!(e))?;
+    let topics = inputs
+        .iter()
+        .map(|i| setup.resolve_input(i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut dds = DdsNode::start(setup, Some(validator(build)))?;
+    let pubs = publishers(&mut dds, setup)?;
+    if let Some(limit) = setup.wait_for_readers() {
+        if wait_for_reader(&dds, &pubs, setup, limit / 2, &shutdown) == ReaderWait::ShutDown {
+            return Ok(());
+        }
+    }
+    let mut waiter = Waiter::empty()?;
+    let mut subs = Vec::with_capacity(inputs.len());
+    for (k, (input, topic)) in inputs.iter().zip(&topics).enumerate() {
+        let sub = if input.type_name == TfMessage::TYPE_NAME {
+            let mut s = dds.subscription::<TfMessage>(topic, input.type_name, &input.qos)?;
+            waiter.watch(&mut s, k)?;
+            AnySubscription::Transforms(s)
+        } else {
+            let mut s = dds.subscription::<PointCloud2>(topic, input.type_name, &input.qos)?;
+            waiter.watch(&mut s, k)?;
+            AnySubscription::Cloud(s)
+        };
+        subs.push(sub);
+    }
+    setup.log.info(format!(
+        "{} up on domain {}: {} -> {}",
+        setup.fqn,
+        setup.domain_id,
+        topics.join(", "),
+        published(&pubs)
+    ));
+    let mut out = Outbox::default();
+    let mut messages = 0u64;
+    let mut stats = Stats::new();
+    let mut pending: VecDeque<(usize, Incoming)> = VecDeque::new();
+    let mut first = setup.wait_for_readers().is_some();
+    let mut hold: Option<Instant> = None;
+    let mut arrived = Vec::new();
+    while !shutdown.is_stopped() {
+        waiter.wait(if hold.is_some() {
+            READER_POLL
+        } else {
+            Duration::from_millis(100)
+        });
+        stats.report(&setup.log);
+        if let Some(params) = dds.params.take_changed() {
+            match build(&params) {
+                Ok(w) if w.inputs() == inputs => {
+                    worker = w;
+                    setup.log.info("parameters changed: worker rebuilt");
+                }
+                Ok(_) => setup.log.error(
+                    "parameters changed the input topics: restart the node for them to apply",
+                ),
+                Err(e) => setup.log.error(format!("parameters rejected: {e}")),
+            }
+        }
+        // Every subscription is drained each round (the poller is edge-triggered).
+        for (k, sub) in subs.iter_mut().enumerate() {
+            sub.drain(&topics[k], setup, &mut arrived);
+            pending.extend(arrived.drain(..).map(|m| (k, m)));
+        }
+        while pending.len() > MAX_HELD {
+            pending.pop_front();
+            messages += 1;
+            stats.dropped += 1;
+            setup.log.warn(format!(
+                "message {messages} dropped: more than {MAX_HELD} held"
+            ));
+        }
+        if first && !pending.is_empty() {
+            first = false;
+            if let Some(limit) = setup.wait_for_readers() {
+                if !first_output_matched(&dds, &pubs, setup) {
+                    hold = Some(Instant::now() + HOLD.min(limit / 2));
+                }
+            }
+        }
+        if let Some(until) = hold {
+            if first_output_matched(&dds, &pubs, setup) {
+                setup.log.info(format!(
+                    "reader on the output matched: {} held message(s) go on",
+                    pending.len()
+                ));
+            } else if Instant::now() < until {
+                continue;
+            }
+            hold = None;
+        }
+        while let Some((k, message)) = pending.pop_front() {
+            messages += 1;
+            let points_in = match &message {
+                Incoming::Cloud(c) => c.len(),
+                Incoming::Transforms(_) => 0,
+            };
+            let started = Instant::now();
+            match worker.process(k, message, &mut out) {
+                Ok(()) => {
+                    if points_in > 0 || !out.is_empty() {
+                        stats.frame(points_in, &out, started.elapsed());
+                    }
+                    send(&mut out, &pubs, setup);
+                }
+                Err(e) => {
+                    out.drain();
+                    stats.dropped += 1;
+                    setup.log.warn(format!(
+                        "message {messages} on {} dropped: {e}",
+                        topics[k]
+                    ));
+                }
+            }
+        }
+    }
+    setup
+        .log
+        .info(format!("shutting down after {messages} message(s)"));
     Ok(())
 }
 

@@ -5,8 +5,10 @@
 //! - offline (`--input IN --output OUT`): the same processing over files or bags.
 //!
 //! A node is a [`NodeInfo`] (its name, parameters, input and output ports) plus a
-//! [`Processor`] (one cloud in, messages out) or a [`Source`] (frames out at a rate),
-//! built from its resolved [`params::Params`]. Only this module talks to `ros2_client`.
+//! [`Processor`] (one cloud in, messages out), a [`MultiProcessor`] (several input
+//! topics, clouds or transforms, each message handed over with the index of its input)
+//! or a [`Source`] (frames out at a rate), built from its resolved [`params::Params`].
+//! Only this module talks to `ros2_client`.
 
 pub mod args;
 #[cfg(feature = "dds")]
@@ -24,7 +26,7 @@ pub use crate::params;
 use crate::bag::Qos;
 use crate::cloud::Cloud;
 use crate::msg::point_cloud2::{cloud_to_cdr, PointCloud2Error};
-use crate::msg::{to_cdr, CdrError, PointCloud2, RosMessage};
+use crate::msg::{to_cdr, CdrError, PointCloud2, RosMessage, TfMessage};
 use args::{ArgsError, CommandLine, LogLevel, Remap};
 use log::Logger;
 use params::{ParamError, ParamSpec, Params, ParamsFile};
@@ -91,6 +93,24 @@ pub mod qos {
         durability: Durability::Volatile,
     };
 
+    /// Static transforms out (`/tf_static`): reliable, transient local, keep last 1, as
+    /// tf2's `StaticTransformBroadcaster` (each node publishes its own frames once).
+    pub const TF_STATIC_OUT: Qos = Qos {
+        history: History::KeepLast,
+        depth: 1,
+        reliability: Reliability::Reliable,
+        durability: Durability::TransientLocal,
+    };
+
+    /// Static transforms in: reliable, transient local, keep last 100, as tf2's
+    /// `TransformListener` subscribes (every broadcaster's latest reaches a late joiner).
+    pub const TF_STATIC_IN: Qos = Qos {
+        history: History::KeepLast,
+        depth: 100,
+        reliability: Reliability::Reliable,
+        durability: Durability::TransientLocal,
+    };
+
     /// Measurements (BodySize, ground plane, truth): reliable, transient local, keep last
     /// 10, so a late `ros2 topic echo` still gets the latest.
     pub const MEASUREMENT: Qos = Qos {
@@ -122,7 +142,9 @@ pub struct NodeInfo {
     /// One line for `--help`.
     pub summary: &'static str,
     pub params: Vec<ParamSpec>,
-    /// At most one input (a PointCloud2); a [`Source`] has none.
+    /// A [`Processor`]'s one input (a PointCloud2); a [`Source`] has none; a
+    /// [`MultiProcessor`] lists its default ones here (for `--help` and offline runs)
+    /// and its actual topics in [`MultiProcessor::inputs`].
     pub inputs: Vec<Port>,
     pub outputs: Vec<Port>,
 }
@@ -294,6 +316,11 @@ impl Setup {
         })
     }
 
+    /// The resolved (absolute, remapped) name of a multi-input node's input topic.
+    pub fn resolve_input(&self, input: &InputTopic) -> Result<String, ArgsError> {
+        args::resolve_topic(&input.topic, &self.namespace, &self.name, &self.remaps)
+    }
+
     /// The resolved topic of a port.
     pub fn topic(&self, key: &str) -> Option<&str> {
         self.topics.get(key).map(String::as_str)
@@ -456,6 +483,87 @@ pub trait Processor: 'static {
     }
 }
 
+/// One input topic of a [`MultiProcessor`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputTopic {
+    /// The topic name, relative to the node's namespace or absolute (`-r` remaps it).
+    pub topic: String,
+    /// [`PointCloud2::TYPE_NAME`] or [`TfMessage::TYPE_NAME`].
+    pub type_name: &'static str,
+    pub qos: Qos,
+}
+
+impl InputTopic {
+    /// A PointCloud2 input with the cloud subscription QoS.
+    pub fn cloud(topic: impl Into<String>) -> InputTopic {
+        InputTopic {
+            topic: topic.into(),
+            type_name: PointCloud2::TYPE_NAME,
+            qos: qos::CLOUD_IN,
+        }
+    }
+
+    /// The `/tf_static` input (transient local: every broadcaster's latest transforms).
+    pub fn tf_static() -> InputTopic {
+        InputTopic {
+            topic: crate::msg::TF_STATIC_TOPIC.into(),
+            type_name: TfMessage::TYPE_NAME,
+            qos: qos::TF_STATIC_IN,
+        }
+    }
+}
+
+/// The message types a [`MultiProcessor`] input can carry.
+pub const MULTI_INPUT_TYPES: [&str; 2] = [PointCloud2::TYPE_NAME, TfMessage::TYPE_NAME];
+
+/// A message received by a [`MultiProcessor`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Incoming {
+    Cloud(Cloud),
+    Transforms(TfMessage),
+}
+
+/// A node with several inputs (a rig of cameras, clouds plus `/tf_static`): each message
+/// is handed over with the index of its input in [`MultiProcessor::inputs`]. On DDS one
+/// subscription per input; offline, the messages of every input topic of one bag in
+/// file order.
+pub trait MultiProcessor: 'static {
+    /// The topics read, in order. Fixed when the node starts (a parameter change that
+    /// alters them is refused until a restart).
+    fn inputs(&self) -> Vec<InputTopic>;
+
+    /// Processes one message of input `input`. An `Err` is logged and the message
+    /// dropped; the node goes on with the next.
+    fn process(&mut self, input: usize, message: Incoming, out: &mut Outbox)
+        -> Result<(), String>;
+
+    /// Called once when an offline input ends. Default: nothing.
+    fn finish(&mut self, _out: &mut Outbox) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// The inputs of a multi-input worker, checked: at least one, each of a type the
+/// runtime delivers.
+pub fn checked_inputs<P: MultiProcessor>(worker: &P) -> Result<Vec<InputTopic>, String> {
+    let inputs = worker.inputs();
+    if inputs.is_empty() {
+        return Err("the node has no input topic".into());
+    }
+    if let Some(bad) = inputs
+        .iter()
+        .find(|i| !MULTI_INPUT_TYPES.contains(&i.type_name))
+    {
+        return Err(format!(
+            "input {} has type {}, not one of {}",
+            bad.topic,
+            bad.type_name,
+            MULTI_INPUT_TYPES.join(", ")
+        ));
+    }
+    Ok(inputs)
+}
+
 /// A node that produces frames by itself (a camera driver).
 pub trait Source: 'static {
     /// Produces the next frame. `Ok(false)` when the source is exhausted.
@@ -526,6 +634,17 @@ pub fn main_processor<P: Processor>(info: NodeInfo, build: Build<P>) -> ExitCode
     })
 }
 
+/// Like [`main_processor`] for a [`MultiProcessor`].
+pub fn main_multi<P: MultiProcessor>(info: NodeInfo, build: Build<P>) -> ExitCode {
+    run_main(info, |setup| match setup.mode.clone() {
+        Mode::Offline { input, output } => {
+            let input = input.ok_or_else(|| "--input is required".to_string())?;
+            offline::run_multi(setup, build, &input, &output).map_err(|e| format!("{e:#}"))
+        }
+        Mode::Dds => dds_multi(setup, build),
+    })
+}
+
 /// Like [`main_processor`] for a [`Source`].
 pub fn main_source<S: Source>(info: NodeInfo, build: Build<S>) -> ExitCode {
     run_main(info, |setup| match setup.mode.clone() {
@@ -539,6 +658,16 @@ pub fn main_source<S: Source>(info: NodeInfo, build: Build<S>) -> ExitCode {
 #[cfg(feature = "dds")]
 fn dds_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<(), String> {
     dds::run_processor(setup, build).map_err(|e| format!("{e:#}"))
+}
+
+#[cfg(feature = "dds")]
+fn dds_multi<P: MultiProcessor>(setup: &Setup, build: Build<P>) -> Result<(), String> {
+    dds::run_multi(setup, build).map_err(|e| format!("{e:#}"))
+}
+
+#[cfg(not(feature = "dds"))]
+fn dds_multi<P: MultiProcessor>(_: &Setup, _: Build<P>) -> Result<(), String> {
+    Err("built without the dds feature: use --input/--output".into())
 }
 
 #[cfg(feature = "dds")]

@@ -8,14 +8,21 @@
 //!   message's log time (or the header stamp for a source and for file input).
 //!   Any other output is a cloud file and takes the one cloud of the node's first
 //!   PointCloud2 output (more than one: use a bag).
+//! - A [`MultiProcessor`] reads one bag holding all its input topics (several cameras
+//!   and `/tf_static`, as `bag merge` or a recorder writes them), messages in file
+//!   order, each handed over with its input's index; a single cloud file feeds a node
+//!   whose only input is a cloud topic.
 
-use super::{Build, Mode, Outbox, Outgoing, Processor, Setup, Source};
+use super::{
+    checked_inputs, Build, Incoming, Mode, MultiProcessor, Outbox, Outgoing, Processor, Setup,
+    Source,
+};
 use crate::bag::{bag_info, BagReader, BagWriter, TopicHandle};
 use crate::cloud::Cloud;
 use crate::io;
 use crate::msg::point_cloud2::cloud_from_cdr;
 use crate::msg::PointCloud2;
-use crate::msg::RosMessage;
+use crate::msg::{RosMessage, TfMessage};
 use anyhow::{anyhow, bail, Context, Result};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -198,6 +205,121 @@ pub fn run_processor<P: Processor>(
     Ok(())
 }
 
+/// Runs a multi-input processor over `input` (a bag with its input topics, or a cloud
+/// file when its only input is a cloud topic), writing to `output`.
+pub fn run_multi<P: MultiProcessor>(
+    setup: &Setup,
+    build: Build<P>,
+    input: &Path,
+    output: &Path,
+) -> Result<()> {
+    let mut worker = build(&setup.params)?;
+    let inputs = checked_inputs(&worker).map_err(anyhow::Error::msg)?;
+    let mut topics = inputs
+        .iter()
+        .map(|i| setup.resolve_input(i))
+        .collect::<Result<Vec<_>, _>>()?;
+    if is_bag(input) {
+        let info = bag_info(input)?;
+        let present: Vec<&str> = info.topics.iter().map(|t| t.topic.as_str()).collect();
+        // One cloud input: the bag's only cloud topic stands in for it, as for a
+        // single-input node.
+        if let ([only], [topic]) = (inputs.as_slice(), topics.as_mut_slice()) {
+            if only.type_name == PointCloud2::TYPE_NAME {
+                *topic = pick_input_topic(setup, input, topic)?;
+            }
+        }
+        let missing: Vec<&str> = topics
+            .iter()
+            .filter(|t| !present.contains(&t.as_str()))
+            .map(String::as_str)
+            .collect();
+        if missing.len() == topics.len() {
+            bail!(
+                "{} has none of the input topics {} (it has {})",
+                input.display(),
+                topics.join(", "),
+                present.join(", ")
+            );
+        }
+        if !missing.is_empty() {
+            setup.log.warn(format!(
+                "{} has no {}: those inputs get nothing",
+                input.display(),
+                missing.join(", ")
+            ));
+        }
+    }
+    let mut sink = Sink::open(setup, output)?;
+    let mut out = Outbox::default();
+    let (mut frames, mut dropped, mut sent) = (0u64, 0u64, 0usize);
+    let mut last_log_time = None;
+    let mut step = |index: usize,
+                    message: Result<Incoming, String>,
+                    log_time: Option<u64>,
+                    sink: &mut Sink<'_>| {
+        frames += 1;
+        let result = message.and_then(|m| worker.process(index, m, &mut out));
+        match result {
+            Ok(()) => sent += drain(&mut out, sink, log_time)?,
+            Err(e) => {
+                dropped += 1;
+                out.drain();
+                setup
+                    .log
+                    .warn(format!("message {frames} on {} dropped: {e}", topics[index]));
+            }
+        }
+        Ok::<(), anyhow::Error>(())
+    };
+    if is_bag(input) {
+        let reader = BagReader::open(input)?;
+        for message in reader {
+            let message = message.with_context(|| format!("reading {}", input.display()))?;
+            let Some(index) = topics.iter().position(|t| t == message.topic()) else {
+                continue;
+            };
+            let decoded = match inputs[index].type_name {
+                t if t == PointCloud2::TYPE_NAME => {
+                    message.decode_cloud().map(Incoming::Cloud)
+                }
+                _ => message.decode::<TfMessage>().map(Incoming::Transforms),
+            }
+            .map_err(|e| e.to_string());
+            last_log_time = Some(message.log_time_ns);
+            step(index, decoded, last_log_time, &mut sink)?;
+        }
+    } else {
+        let clouds: Vec<usize> = (0..inputs.len())
+            .filter(|&i| inputs[i].type_name == PointCloud2::TYPE_NAME)
+            .collect();
+        if inputs.len() != 1 || clouds.len() != 1 {
+            bail!(
+                "{} reads {} topics ({}): give an .mcap bag that holds them",
+                setup.name,
+                topics.len(),
+                topics.join(", ")
+            );
+        }
+        let cloud = io::read_cloud(input)?;
+        step(0, Ok(Incoming::Cloud(cloud)), None, &mut sink)?;
+    }
+    match worker.finish(&mut out) {
+        Ok(()) => sent += drain(&mut out, &mut sink, last_log_time)?,
+        Err(e) => {
+            out.drain();
+            setup.log.warn(format!("at the end of the input: {e}"));
+        }
+    }
+    let files = sink.finish()?;
+    setup.log.info(format!(
+        "{frames} input message(s), {dropped} dropped, {sent} message(s) written to {}{}",
+        output.display(),
+        if files == 1 { " (one cloud)" } else { "" }
+    ));
+    Ok(())
+}
+
 /// The topic of the node's input in a bag: its resolved input topic, or the bag's only
 /// PointCloud2 topic.
 fn input_topic(setup: &Setup, bag: &Path) -> Result<String> {
@@ -208,6 +330,12 @@ fn input_topic(setup: &Setup, bag: &Path) -> Result<String> {
         .and_then(|p| setup.topic(p.key))
         .unwrap_or_default()
         .to_string();
+    pick_input_topic(setup, bag, &wanted)
+}
+
+/// `wanted` if the bag has it, else the bag's only PointCloud2 topic.
+fn pick_input_topic(setup: &Setup, bag: &Path, wanted: &str) -> Result<String> {
+    let wanted = wanted.to_string();
     let info = bag_info(bag)?;
     if info.topics.iter().any(|t| t.topic == wanted) {
         return Ok(wanted);

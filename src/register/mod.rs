@@ -26,6 +26,7 @@
 mod coarse;
 mod icp;
 pub mod mls;
+pub mod rig;
 pub mod stitch;
 
 pub use coarse::coarse_guess;
