@@ -296,6 +296,15 @@ pub fn load(inputs: &[ScanInput]) -> Result<Vec<[f32; 3]>, ScanError> {
     Ok(out)
 }
 
+/// Like [`load`], each input kept apart (for ICP refinement of the given poses,
+/// [`crate::register::rig::refine_views`]).
+pub fn load_views(inputs: &[ScanInput]) -> Result<Vec<Vec<[f32; 3]>>, ScanError> {
+    inputs
+        .iter()
+        .map(|i| load(std::slice::from_ref(i)))
+        .collect()
+}
+
 /// What the user says about the ground (`--up`, `--ground`), in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum GroundHint {

@@ -462,7 +462,8 @@ fn truth_is_published_with_every_simulated_frame() {
         .expect("opens")
         .map(|m| m.expect("reads").topic().to_string())
         .collect();
-    assert_eq!(topics, ["/barn/camera/points"]);
+    // The frames, and the camera's pose once (after the first frame).
+    assert_eq!(topics, ["/barn/camera/points", "/tf_static"]);
 }
 
 #[test]

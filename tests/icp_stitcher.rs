@@ -137,7 +137,6 @@ fn a_walk_becomes_one_model_and_a_stray_view_is_left_out() {
         zmin > -0.05,
         "a point of the stray view was merged: z = {zmin}"
     );
-
 }
 
 #[test]
@@ -194,8 +193,10 @@ const RIG: [(&str, [f64; 3], f64, f64); 3] = [
     ("top", [0.0, -0.3, 3.4], 90.0, 80.0),
 ];
 
-/// The world box the rig's views are cropped to (floor, wall and stall bars out).
-const CROP: &str = "rig.crop:=[-1.8, 1.8, -0.8, 0.8, 0.03, 2.2]";
+/// The world box the rig's views are cropped to (wall and stall bars out, the floor in
+/// for registration) and the height below which the model is cut (the floor out).
+const CROP: &str = "rig.crop:=[-1.8, 1.8, -0.8, 0.8, -0.05, 2.2]";
+const MODEL_MIN_Z: &str = "rig.model_min_z:=0.03";
 
 /// One bag with the three cameras' clouds (`/barn/NAME/points`, frame `NAME_optical`)
 /// and their /tf_static, `frames` frames each, written by camera_driver offline.
@@ -213,7 +214,10 @@ fn rig_bag(dir: &std::path::Path, frames: u32) -> std::path::PathBuf {
             .arg("-p")
             .arg(format!("frame_id:={name}_optical"))
             .arg("-p")
-            .arg(format!("camera.position:=[{}, {}, {}]", pos[0], pos[1], pos[2]))
+            .arg(format!(
+                "camera.position:=[{}, {}, {}]",
+                pos[0], pos[1], pos[2]
+            ))
             .arg("-p")
             .arg(format!("camera.yaw_deg:={yaw}"))
             .arg("-p")
@@ -294,7 +298,7 @@ fn run_rig(input: &std::path::Path, output: &std::path::Path, extra: &[String]) 
         .arg(output)
         .args(["--ros-args", "-p", "mode:=rig", "-p"])
         .arg(rig_topics())
-        .args(["-p", CROP])
+        .args(["-p", CROP, "-p", MODEL_MIN_Z])
         .args(extra)
         .env_remove("ROS_DOMAIN_ID")
         .output()
@@ -335,20 +339,31 @@ fn rig_views_are_stitched_in_the_barn_frame_from_tf_static() {
     let output = dir.path().join("model.mcap");
     let log = run_rig(&input, &output, &[]);
     assert!(log.contains("extrinsics of left_optical"), "{log}");
-    let models = models(&output);
-    assert_eq!(models.len(), 2, "one model per set of three: {log}");
-    for m in &models {
+    let from_tf = models(&output);
+    assert_eq!(from_tf.len(), 2, "one model per set of three: {log}");
+    for m in &from_tf {
         assert_eq!(m.frame_id, "barn");
         assert!(m.len() > 3000, "{} points", m.len());
         // In the crop box (MLS moves points by millimetres).
         for p in m.points() {
-            assert!(p[2] > 0.0 && p[2] < 2.25 && p[1].abs() < 0.85, "{p:?}");
+            assert!(p[2] > 0.02 && p[2] < 2.25 && p[1].abs() < 0.85, "{p:?}");
         }
         // The cow stands at the origin, about 1.4 m at the withers.
         let top = m.points().iter().map(|p| p[2]).fold(0.0f32, f32::max);
         assert!((1.2..1.9).contains(&top), "top {top}");
     }
     assert!(!log.contains("left out"), "{log}");
+    // True extrinsics: ICP moves no view by more than a few millimetres.
+    for line in log.lines().filter(|l| l.contains("ICP correction")) {
+        for part in line.split("ICP correction ").skip(1) {
+            let mm: f64 = part
+                .split(' ')
+                .next()
+                .and_then(|v| v.parse().ok())
+                .expect("mm");
+            assert!(mm < 8.0, "{line}");
+        }
+    }
 
     // Extrinsics from a file instead, the front camera's 1.5 cm and 1 degree off: ICP
     // brings its view back, the model matches the one from the true extrinsics.
@@ -378,19 +393,34 @@ fn rig_views_are_stitched_in_the_barn_frame_from_tf_static() {
     }
     let file = extrinsics_file(dir.path(), 1, error);
     let corrected = dir.path().join("corrected.mcap");
-    let log = run_rig(&no_tf, &corrected, &["-p".into(), format!("rig.extrinsics_file:={file}")]);
+    let log = run_rig(
+        &no_tf,
+        &corrected,
+        &["-p".into(), format!("rig.extrinsics_file:={file}")],
+    );
     let fixed = models(&corrected);
     assert_eq!(fixed.len(), 2, "{log}");
-    let d = mean_distance(&fixed[0], &models[0]);
-    assert!(d < 0.003, "mean distance to the true-extrinsics model {d} m");
+    let d = mean_distance(&fixed[0], &from_tf[0]);
+    assert!(
+        d < 0.003,
+        "mean distance to the true-extrinsics model {d} m"
+    );
 
     // One camera 30 cm off: its view does not register and is left out, the others
     // still make the model.
     let far = nalgebra::Isometry3::translation(0.0, 0.0, 0.3);
     let file = extrinsics_file(dir.path(), 2, far);
     let skipped = dir.path().join("skipped.mcap");
-    let log = run_rig(&no_tf, &skipped, &["-p".into(), format!("rig.extrinsics_file:={file}")]);
-    assert_eq!(log.matches("view left out of the model").count(), 2, "{log}");
+    let log = run_rig(
+        &no_tf,
+        &skipped,
+        &["-p".into(), format!("rig.extrinsics_file:={file}")],
+    );
+    assert_eq!(
+        log.matches("view left out of the model").count(),
+        2,
+        "{log}"
+    );
     let kept = models(&skipped);
     assert_eq!(kept.len(), 2);
     let zmax = kept[0].points().iter().map(|p| p[2]).fold(0.0f32, f32::max);
@@ -412,6 +442,9 @@ fn rig_mode_refuses_bad_parameters() {
             .output()
             .expect("runs");
         let log = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && log.contains(word), "{param}: {log}");
+        assert!(
+            !out.status.success() && log.contains(word),
+            "{param}: {log}"
+        );
     }
 }

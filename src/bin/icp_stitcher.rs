@@ -26,10 +26,10 @@ use livestock_perception::node::{
 use livestock_perception::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
 };
-use livestock_perception::register::stitch::{SequenceParams, SequenceStitcher, ViewOutcome};
 use livestock_perception::register::rig::{
     Extrinsics, RigError, RigOutput, RigParams, RigStitcher, ViewReport,
 };
+use livestock_perception::register::stitch::{SequenceParams, SequenceStitcher, ViewOutcome};
 use livestock_perception::register::{param_specs as icp_specs, IcpParams, MlsParams};
 use std::path::Path;
 use std::process::ExitCode;
@@ -94,16 +94,18 @@ impl Stitcher {
 }
 
 impl Rig {
-    /// Publishes a stitched set and logs what happened to each view; an error when a
-    /// view was left out (logged by the runtime as a warning).
+    /// Publishes a stitched set and logs what happened to each view (a view left out as
+    /// a warning: the model of the others is still published).
     fn publish(&self, output: RigOutput, out: &mut Outbox) -> Result<(), String> {
-        out.cloud("model", &output.model).map_err(|e| e.to_string())?;
-        let mut skipped = Vec::new();
+        out.cloud("model", &output.model)
+            .map_err(|e| e.to_string())?;
         let mut merged = Vec::new();
         for (k, v) in output.views.iter().enumerate() {
             let topic = self.topics.get(k).map_or("?", String::as_str);
             match v {
-                ViewReport::Reference { points } => merged.push(format!("{topic}: {points} points (reference)")),
+                ViewReport::Reference { points } => {
+                    merged.push(format!("{topic}: {points} points (reference)"))
+                }
                 ViewReport::Merged {
                     points,
                     correction_m,
@@ -112,25 +114,24 @@ impl Rig {
                     "{topic}: {points} points, ICP correction {:.1} mm {correction_deg:.2} deg",
                     correction_m * 1e3
                 )),
-                ViewReport::Skipped(e) => skipped.push(format!("{topic}: {e}")),
+                ViewReport::Skipped(e) => self
+                    .log
+                    .warn(format!("view left out of the model: {topic}: {e}")),
             }
         }
-        self.log.debug(format!(
+        self.log.info(format!(
             "model of {} points: {}",
             output.model.len(),
             merged.join("; ")
         ));
-        if skipped.is_empty() {
-            Ok(())
-        } else {
-            Err(format!(
-                "view left out of the model: {} (the model of the other views was published)",
-                skipped.join("; ")
-            ))
-        }
+        Ok(())
     }
 
-    fn results(&self, results: Vec<Result<RigOutput, RigError>>, out: &mut Outbox) -> Result<(), String> {
+    fn results(
+        &self,
+        results: Vec<Result<RigOutput, RigError>>,
+        out: &mut Outbox,
+    ) -> Result<(), String> {
         let mut errors = Vec::new();
         for r in results {
             match r {
@@ -169,7 +170,10 @@ impl MultiProcessor for Worker {
             (Worker::Rig(rig), Incoming::Transforms(tf)) => {
                 let (learned, ignored) = rig.stitcher.add_transforms(&tf);
                 if !learned.is_empty() {
-                    rig.log.info(format!("extrinsics of {} from /tf_static", learned.join(", ")));
+                    rig.log.info(format!(
+                        "extrinsics of {} from /tf_static",
+                        learned.join(", ")
+                    ));
                 }
                 for i in ignored {
                     rig.log.debug(format!("transform ignored: {i}"));
@@ -177,12 +181,14 @@ impl MultiProcessor for Worker {
                 let done = rig.stitcher.retry();
                 rig.results(done, out)
             }
-            (Worker::Rig(rig), Incoming::Cloud(cloud)) => match rig.stitcher.add_cloud(input, cloud) {
-                Ok(Some(output)) => rig.publish(output, out),
-                Ok(None) => Ok(()),
-                Err(e @ RigError::NoExtrinsics(_)) => Err(format!("set held: {e}")),
-                Err(e) => Err(format!("set dropped: {e}")),
-            },
+            (Worker::Rig(rig), Incoming::Cloud(cloud)) => {
+                match rig.stitcher.add_cloud(input, cloud) {
+                    Ok(Some(output)) => rig.publish(output, out),
+                    Ok(None) => Ok(()),
+                    Err(e @ RigError::NoExtrinsics(_)) => Err(format!("set held: {e}")),
+                    Err(e) => Err(format!("set dropped: {e}")),
+                }
+            }
             (_, Incoming::Transforms(_)) => Ok(()),
         }
     }
@@ -214,9 +220,9 @@ fn specs() -> Vec<ParamSpec> {
         ParamSpec::new(
             "rig.topics",
             ParamValue::StringArray(vec![
-                "top/points_filtered".into(),
                 "left/points_filtered".into(),
-                "right/points_filtered".into(),
+                "front/points_filtered".into(),
+                "top/points_filtered".into(),
             ]),
             "rig: the cameras' cloud topics (each in its camera frame); the first is the reference the others are refined onto",
         ),
@@ -236,9 +242,19 @@ fn specs() -> Vec<ParamSpec> {
             "rig: YAML file of the cameras' world_from_camera (cameras: {frame: {translation: [x,y,z], rotation: [qx,qy,qz,qw]}}); empty: /tf_static only",
         ),
         ParamSpec::new(
+            "rig.model_min_z",
+            ParamValue::Double(-1e3),
+            "rig: model points below this world z are dropped (the floor, kept in rig.crop for registration, out of the model), m",
+        ),
+        ParamSpec::new(
+            "rig.max_correction",
+            ParamValue::DoubleArray(vec![0.05, 3.0]),
+            "rig: [m, degrees]: a view whose ICP correction of its extrinsics is larger is left out (ICP slid to a wrong fit)",
+        ),
+        ParamSpec::new(
             "rig.crop",
             ParamValue::DoubleArray(vec![-1e3, 1e3, -1e3, 1e3, -1e3, 1e3]),
-            "rig: world box [x_min, x_max, y_min, y_max, z_min, z_max] each view is cropped to (floor and walls out), m",
+            "rig: world box [x_min, x_max, y_min, y_max, z_min, z_max] each view is cropped to before registration (walls out; keep the floor, it holds the views together), m",
         ),
         ParamSpec::new(
             "views",
@@ -297,16 +313,31 @@ fn build(p: &Params) -> Result<Worker, ParamError> {
 fn build_rig(p: &Params) -> Result<Rig, ParamError> {
     let topics: Vec<String> = p.strings("rig.topics")?.to_vec();
     if topics.len() < 2 {
-        return Err(invalid("rig.topics", "must list at least two cloud topics", format!("{topics:?}")));
+        return Err(invalid(
+            "rig.topics",
+            "must list at least two cloud topics",
+            format!("{topics:?}"),
+        ));
     }
     if let Some(t) = topics.iter().find(|t| t.trim().is_empty()) {
-        return Err(invalid("rig.topics", "a topic name is empty", format!("'{t}'")));
+        return Err(invalid(
+            "rig.topics",
+            "a topic name is empty",
+            format!("'{t}'"),
+        ));
     }
     let tolerance = p.f64("rig.sync_tolerance_s")?;
     if !(tolerance.is_finite() && (0.0..=10.0).contains(&tolerance)) {
-        return Err(invalid("rig.sync_tolerance_s", "must be in [0, 10] s", tolerance.to_string()));
+        return Err(invalid(
+            "rig.sync_tolerance_s",
+            "must be in [0, 10] s",
+            tolerance.to_string(),
+        ));
     }
-    let world_frame = p.string("rig.world_frame")?.trim_start_matches('/').to_string();
+    let world_frame = p
+        .string("rig.world_frame")?
+        .trim_start_matches('/')
+        .to_string();
     if world_frame.is_empty() {
         return Err(invalid("rig.world_frame", "must not be empty", "''"));
     }
@@ -322,8 +353,28 @@ fn build_rig(p: &Params) -> Result<Rig, ParamError> {
             ))
         }
     };
+    let max_correction = match p.f64s("rig.max_correction")? {
+        [m, deg] if m.is_finite() && deg.is_finite() && *m > 0.0 && *deg > 0.0 => (*m, *deg),
+        c => {
+            return Err(invalid(
+                "rig.max_correction",
+                "must be two numbers > 0 [m, degrees]",
+                format!("{c:?}"),
+            ))
+        }
+    };
+    let model_min_z = p.f64("rig.model_min_z")?;
+    if !model_min_z.is_finite() {
+        return Err(invalid(
+            "rig.model_min_z",
+            "must be a finite height, m",
+            model_min_z.to_string(),
+        ));
+    }
     let params = RigParams {
         streams: topics.len(),
+        max_correction,
+        model_min_z,
         tolerance_ns: (tolerance * 1e9).round() as i64,
         world_frame: world_frame.clone(),
         crop,

@@ -242,6 +242,9 @@ fn write(s: &Scenario, dir: &Path) -> Result<usize, String> {
             for item in out.drain() {
                 // One truth for the rig: the animal is the same in every view.
                 let topic = match item.key {
+                    // The extrinsics go beside the bag (NAME.extrinsics.yaml), so the
+                    // committed bags keep their bytes.
+                    driver::TF_STATIC => continue,
                     driver::TRUTH if i > 0 => continue,
                     driver::TRUTH => "/barn/truth/body_size".to_string(),
                     _ => format!("{ns}/camera/points"),

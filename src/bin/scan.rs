@@ -5,12 +5,17 @@ use anyhow::{bail, Context, Result};
 use livestock_perception::measure::Species;
 use livestock_perception::node::args;
 use livestock_perception::params::{help_listing, Params, ParamsFile};
-use livestock_perception::scan::{param_specs, scan_files, GroundHint, ScanInput, ScanParams};
+use livestock_perception::register::rig::refine_views;
+use livestock_perception::register::IcpParams;
+use livestock_perception::scan::{
+    load_views, param_specs, scan_files, scan_points, GroundHint, ScanInput, ScanParams,
+};
 use std::process::ExitCode;
 
 const USAGE: &str = "\
 usage: scan FILE[@POSE] ... [--species cattle|sheep] [--json] [--up x,y,z]
-            [--ground a,b,c,d] [--ros-args -p name:=value ... --params-file f.yaml]
+            [--ground a,b,c,d] [--refine [--refine-distance M]]
+            [--ros-args -p name:=value ... --params-file f.yaml]
 
 Measures one animal from scan files: PCD, PLY (float or double coordinates, any extra
 properties, as Open3D writes them) or text x y z (.txt .xyz .asc .pts .csv). Each file
@@ -24,6 +29,11 @@ options:
   --json           print one JSON object on the last line instead of YAML
   --up x,y,z       the up direction in the world frame (for clouds without floor or legs)
   --ground a,b,c,d the ground plane a x + b y + c z + d = 0 in the world frame
+  --refine         refine the given poses by ICP (point-to-plane): each file after the
+                   first is registered onto those before it; a file that does not
+                   register is left out (said on stderr)
+  --refine-distance M  ICP's largest correspondence distance, m (default 0.05: poses
+                   off by up to a few centimetres)
   --help           this text, then the parameters
 
 Output: the BodySize fields (as msg/BodySize.msg names them, ground frame: z up, ground
@@ -59,6 +69,8 @@ fn run() -> Result<Option<String>> {
     let mut species = Species::Cattle;
     let mut json = false;
     let mut hint = GroundHint::None;
+    let mut refine: Option<f64> = None;
+    let mut distance = IcpParams::default().max_correspondence_distance_m;
     let mut it = cli.args.iter();
     while let Some(arg) = it.next() {
         let mut value = || {
@@ -69,6 +81,16 @@ fn run() -> Result<Option<String>> {
             "-h" | "--help" => return Ok(Some(help())),
             "--species" => species = value()?.parse().map_err(anyhow::Error::msg)?,
             "--json" => json = true,
+            "--refine" => refine = Some(distance),
+            "--refine-distance" => {
+                let text = value()?;
+                distance = text
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|d| d.is_finite() && *d > 0.0)
+                    .with_context(|| format!("--refine-distance {text}: not a distance > 0"))?;
+                refine = refine.map(|_| distance);
+            }
             "--up" => {
                 if matches!(hint, GroundHint::Plane(_)) {
                     bail!("--up and --ground cannot both be given");
@@ -98,7 +120,33 @@ fn run() -> Result<Option<String>> {
         .collect::<Result<Vec<_>, _>>()?;
     let params = Params::resolve(&param_specs(), "/scan", "scan", &files, &cli.ros.params)?;
     let params = ScanParams::from_params(&params)?;
-    let result = scan_files(&inputs, species, hint, &params)?;
+    let result = match refine {
+        None => scan_files(&inputs, species, hint, &params)?,
+        Some(d) => {
+            let icp = IcpParams {
+                max_correspondence_distance_m: d,
+                ..IcpParams::default()
+            };
+            let views = load_views(&inputs)?;
+            let (merged, corrections) = refine_views(&views, &icp, None)?;
+            for (input, c) in inputs.iter().skip(1).zip(&corrections) {
+                match c {
+                    Ok(t) => eprintln!(
+                        "refined {}: {:.1} mm, {:.3} degrees",
+                        input.cloud.display(),
+                        t.translation.vector.norm() * 1e3,
+                        t.rotation.angle().to_degrees()
+                    ),
+                    Err(e) => eprintln!("left out {}: {e}", input.cloud.display()),
+                }
+            }
+            let used = 1 + corrections.iter().filter(|c| c.is_ok()).count();
+            if merged.is_empty() {
+                bail!("the scan files hold no finite point");
+            }
+            scan_points(&merged, used as u32, species, hint, &params)?
+        }
+    };
     Ok(Some(if json {
         result.to_json() + "\n"
     } else {

@@ -24,7 +24,9 @@ use super::shapes::Vec3;
 use super::sim::{SimConfig, Simulator, DEFAULT_CAMERA_POSITION, DEFAULT_CAMERA_YAW_DEG};
 use crate::cloud::Cloud;
 use crate::io;
-use crate::msg::{BodySize, Header, PointCloud2, RosMessage, TfMessage, Time, Transform, TransformStamped};
+use crate::msg::{
+    BodySize, Header, PointCloud2, RosMessage, TfMessage, Time, Transform, TransformStamped,
+};
 use crate::node::{args, qos, NodeInfo, Outbox, Port, Source};
 use crate::params::{
     double_range, int_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
@@ -689,6 +691,7 @@ impl Source for CameraDriver {
     fn next_frame(&mut self, out: &mut Outbox) -> Result<bool, String> {
         match self.next_with_truth()? {
             Some((cloud, truth)) => {
+                out.cloud(OUTPUT, &cloud).map_err(|e| e.to_string())?;
                 if let Some(mut tf) = self.tf.take() {
                     tf.header.stamp = Time::from_ns(cloud.stamp_ns);
                     let msg = TfMessage {
@@ -697,7 +700,6 @@ impl Source for CameraDriver {
                     out.message(TF_STATIC, cloud.stamp_ns, &msg)
                         .map_err(|e| e.to_string())?;
                 }
-                out.cloud(OUTPUT, &cloud).map_err(|e| e.to_string())?;
                 if let Some(t) = truth {
                     out.message(TRUTH, cloud.stamp_ns, &t)
                         .map_err(|e| e.to_string())?;

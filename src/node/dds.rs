@@ -767,9 +767,7 @@ impl AnySubscription {
             };
             match next {
                 Ok(m) => into.push(m),
-                Err(e) => setup
-                    .log
-                    .warn(format!("dropped a sample on {topic}: {e}")),
+                Err(e) => setup.log.warn(format!("dropped a sample on {topic}: {e}")),
             }
         }
     }
@@ -891,10 +889,9 @@ pub fn run_multi<P: MultiProcessor>(setup: &Setup, build: Build<P>) -> Result<()
                 Err(e) => {
                     out.drain();
                     stats.dropped += 1;
-                    setup.log.warn(format!(
-                        "message {messages} on {} dropped: {e}",
-                        topics[k]
-                    ));
+                    setup
+                        .log
+                        .warn(format!("message {messages} on {} dropped: {e}", topics[k]));
                 }
             }
         }

@@ -534,8 +534,7 @@ pub trait MultiProcessor: 'static {
 
     /// Processes one message of input `input`. An `Err` is logged and the message
     /// dropped; the node goes on with the next.
-    fn process(&mut self, input: usize, message: Incoming, out: &mut Outbox)
-        -> Result<(), String>;
+    fn process(&mut self, input: usize, message: Incoming, out: &mut Outbox) -> Result<(), String>;
 
     /// Called once when an offline input ends. Default: nothing.
     fn finish(&mut self, _out: &mut Outbox) -> Result<(), String> {

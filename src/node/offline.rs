@@ -265,9 +265,10 @@ pub fn run_multi<P: MultiProcessor>(
             Err(e) => {
                 dropped += 1;
                 out.drain();
-                setup
-                    .log
-                    .warn(format!("message {frames} on {} dropped: {e}", topics[index]));
+                setup.log.warn(format!(
+                    "message {frames} on {} dropped: {e}",
+                    topics[index]
+                ));
             }
         }
         Ok::<(), anyhow::Error>(())
@@ -280,9 +281,7 @@ pub fn run_multi<P: MultiProcessor>(
                 continue;
             };
             let decoded = match inputs[index].type_name {
-                t if t == PointCloud2::TYPE_NAME => {
-                    message.decode_cloud().map(Incoming::Cloud)
-                }
+                t if t == PointCloud2::TYPE_NAME => message.decode_cloud().map(Incoming::Cloud),
                 _ => message.decode::<TfMessage>().map(Incoming::Transforms),
             }
             .map_err(|e| e.to_string());

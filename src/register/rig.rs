@@ -4,14 +4,17 @@
 //! [`RigStitcher`] takes the clouds of N camera streams (each in its camera's frame,
 //! named by `header.frame_id`) and the cameras' extrinsics (`world_from_camera`, from
 //! `/tf_static` or an [`Extrinsics`] YAML file), pairs the clouds by stamp
-//! ([`ApproximateSync`]), and stitches each complete set with [`stitch_rig`]: every view
-//! moved into the world by its extrinsics, cropped to a world box, refined by ICP onto
-//! the views before it, merged, thinned by a voxel grid and smoothed by moving least
-//! squares. A view whose registration fails is reported and left out of the model.
+//! ([`ApproximateSync`]), and stitches each complete set: every view moved into the
+//! world by its extrinsics, cropped to a world box (keep the floor: it holds the views
+//! together), refined by ICP onto the views before it ([`refine_views`]), merged, cut
+//! below a height (the floor out), thinned by a voxel grid and smoothed by moving least
+//! squares. A view whose registration fails, or whose correction is larger than the
+//! extrinsics can be off, is reported and left out of the model.
 
-use super::stitch::{stitch_rig, ApproximateSync, RigView, StitchError};
-use super::{IcpParams, MlsParams, RegisterError};
+use super::stitch::{ApproximateSync, StitchError};
+use super::{moving_least_squares, IcpParams, MlsParams, RegisterError};
 use crate::cloud::Cloud;
+use crate::filter::{voxel_grid, FilterError, VoxelParams};
 use crate::msg::TfMessage;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::collections::{BTreeMap, VecDeque};
@@ -30,6 +33,13 @@ pub struct RigParams {
     /// World-frame box `[x_min, x_max, y_min, y_max, z_min, z_max]` every view is cropped
     /// to before registration (the floor and walls out, the animal in).
     pub crop: [f64; 6],
+    /// Points of the merged model below this world z are dropped before smoothing (the
+    /// floor: it helps registration, it is not the animal), m.
+    pub model_min_z: f64,
+    /// A view whose ICP correction is larger (translation, m; rotation, degrees) is left
+    /// out: extrinsics are known to within a little, and a large "correction" means ICP
+    /// slid to a wrong fit.
+    pub max_correction: (f64, f64),
     pub icp: IcpParams,
     pub voxel_leaf_m: f64,
     pub mls: MlsParams,
@@ -198,23 +208,26 @@ impl RigStitcher {
             }
             world_views.push(points);
         }
-        let views: Vec<RigView<'_>> = world_views
-            .iter()
-            .map(|p| RigView {
-                points: p,
-                world_from_camera: Isometry3::identity(),
-            })
-            .collect();
-        let rig = stitch_rig(
-            &views,
+        let (merged, corrections) = refine_views(
+            &world_views,
             &self.params.icp,
-            self.params.voxel_leaf_m,
-            &self.params.mls,
+            Some(self.params.max_correction),
         )?;
+        let min_z = self.params.model_min_z as f32;
+        let kept: Vec<[f32; 3]> = merged.into_iter().filter(|p| p[2] >= min_z).collect();
+        if kept.len() < 3 {
+            return Err(RigError::EmptyView {
+                stream: 0,
+                points: kept.len(),
+            });
+        }
+        let thinned = thin(kept, self.params.voxel_leaf_m).map_err(StitchError::from)?;
+        let smoothed =
+            moving_least_squares(&thinned, &self.params.mls).map_err(StitchError::from)?;
         let mut reports = vec![ViewReport::Reference {
             points: world_views[0].len(),
         }];
-        for (k, c) in rig.corrections.iter().enumerate() {
+        for (k, c) in corrections.iter().enumerate() {
             reports.push(match c {
                 Ok(iso) => ViewReport::Merged {
                     points: world_views[k + 1].len(),
@@ -226,14 +239,98 @@ impl RigStitcher {
         }
         let stamp = set.iter().map(|c| c.stamp_ns).max().unwrap_or(0);
         Ok(RigOutput {
-            model: Cloud::new(rig.points).with_header(self.params.world_frame.clone(), stamp),
+            model: Cloud::new(smoothed.points).with_header(self.params.world_frame.clone(), stamp),
             views: reports,
         })
     }
 }
 
+/// ICP refinement of given poses: `views` are already in one world frame by their
+/// poses; each view after the first is registered by ICP onto the views merged before it
+/// (guess: the identity) and merged moved by the correction found. A view whose
+/// registration fails, or whose correction exceeds `max_correction` (translation m,
+/// rotation degrees), is left out. Returns the merged points and, per view after the
+/// first, the correction (`world_from_world_as_posed`) or why it failed.
+pub fn refine_views(
+    views: &[Vec<[f32; 3]>],
+    icp: &IcpParams,
+    max_correction: Option<(f64, f64)>,
+) -> Result<(Vec<[f32; 3]>, Vec<Result<Isometry3<f64>, RegisterError>>), StitchError> {
+    icp.validate()?;
+    let mut merged: Vec<[f32; 3]> = Vec::new();
+    let mut corrections = Vec::new();
+    for (k, view) in views.iter().enumerate() {
+        let finite: Vec<[f32; 3]> = view
+            .iter()
+            .filter(|p| p.iter().all(|v| v.is_finite()))
+            .copied()
+            .collect();
+        if k == 0 {
+            merged = finite;
+            continue;
+        }
+        if merged.len() < 3 {
+            corrections.push(Err(RegisterError::TooFewPoints {
+                cloud: "target",
+                points: merged.len(),
+                needed: 3,
+            }));
+            continue;
+        }
+        let target = super::Target::new(&merged, icp)?;
+        match super::register_to(&finite, &target, &Isometry3::identity(), icp) {
+            Ok(r)
+                if max_correction.is_some_and(|(m, deg)| {
+                    r.target_from_source.translation.vector.norm() > m
+                        || r.target_from_source.rotation.angle().to_degrees() > deg
+                }) =>
+            {
+                let (m, deg) = max_correction.unwrap_or_default();
+                corrections.push(Err(RegisterError::Diverged {
+                    iteration: r.iterations,
+                    reason: format!(
+                        "the correction ({:.1} mm, {:.2} degrees) exceeds the {:.1} mm, {deg:.2} degrees the given pose may be off",
+                        r.target_from_source.translation.vector.norm() * 1e3,
+                        r.target_from_source.rotation.angle().to_degrees(),
+                        m * 1e3
+                    ),
+                }));
+            }
+            Ok(r) => {
+                let t = r.target_from_source;
+                merged.extend(finite.iter().map(|p| {
+                    let q = t.transform_point(&nalgebra::Point3::new(
+                        f64::from(p[0]),
+                        f64::from(p[1]),
+                        f64::from(p[2]),
+                    ));
+                    [q.x as f32, q.y as f32, q.z as f32]
+                }));
+                corrections.push(Ok(t));
+            }
+            Err(e) => corrections.push(Err(e)),
+        }
+    }
+    Ok((merged, corrections))
+}
+
+fn thin(points: Vec<[f32; 3]>, leaf_m: f64) -> Result<Vec<[f32; 3]>, FilterError> {
+    let cloud = voxel_grid(
+        &Cloud::new(points),
+        &VoxelParams {
+            leaf_size_m: leaf_m,
+            min_points_per_voxel: 0,
+        },
+    )?;
+    Ok(cloud.points().to_vec())
+}
+
 /// The finite points of a camera-frame cloud moved into the world and kept inside `crop`.
-pub fn crop_world(points: &[[f32; 3]], world_from_camera: &Isometry3<f64>, crop: &[f64; 6]) -> Vec<[f32; 3]> {
+pub fn crop_world(
+    points: &[[f32; 3]],
+    world_from_camera: &Isometry3<f64>,
+    crop: &[f64; 6],
+) -> Vec<[f32; 3]> {
     points
         .iter()
         .filter(|p| p.iter().all(|v| v.is_finite()))
@@ -274,7 +371,10 @@ impl Extrinsics {
     }
 
     /// Parses the YAML text.
-    pub fn parse(text: &str, world_frame: &str) -> Result<BTreeMap<String, Isometry3<f64>>, String> {
+    pub fn parse(
+        text: &str,
+        world_frame: &str,
+    ) -> Result<BTreeMap<String, Isometry3<f64>>, String> {
         let docs = YamlLoader::load_from_str(text).map_err(|e| format!("not YAML: {e}"))?;
         let doc = docs.first().ok_or("empty file")?;
         if let Some(frame) = doc["world_frame"].as_str() {
@@ -295,8 +395,16 @@ impl Extrinsics {
                     .collect()
             });
             match v {
-                Some(v) if v.len() == n && y.as_vec().map(Vec::len) == Some(n) && v.iter().all(|x| x.is_finite()) => Ok(v),
-                _ => Err(format!("camera '{name}': {what} must be {n} finite numbers")),
+                Some(v)
+                    if v.len() == n
+                        && y.as_vec().map(Vec::len) == Some(n)
+                        && v.iter().all(|x| x.is_finite()) =>
+                {
+                    Ok(v)
+                }
+                _ => Err(format!(
+                    "camera '{name}': {what} must be {n} finite numbers"
+                )),
             }
         };
         let mut out = BTreeMap::new();
@@ -339,11 +447,17 @@ mod tests {
         let text = "world_frame: barn\ncameras:\n  left:\n    translation: [0, -3.0, 1.3]\n    rotation: [0.0, 0.0, 0.0, 1.0]\n";
         let e = Extrinsics::parse(text, "barn").expect("parses");
         assert_eq!(e["left"].translation.vector.y, -3.0);
-        assert!(Extrinsics::parse(text, "ground").unwrap_err().contains("world_frame"));
+        assert!(Extrinsics::parse(text, "ground")
+            .unwrap_err()
+            .contains("world_frame"));
         let bad = text.replace("[0.0, 0.0, 0.0, 1.0]", "[0.0, 0.0, 0.0, 2.0]");
-        assert!(Extrinsics::parse(&bad, "barn").unwrap_err().contains("'left'"));
+        assert!(Extrinsics::parse(&bad, "barn")
+            .unwrap_err()
+            .contains("'left'"));
         let short = text.replace("[0, -3.0, 1.3]", "[0, -3.0]");
-        assert!(Extrinsics::parse(&short, "barn").unwrap_err().contains("translation"));
+        assert!(Extrinsics::parse(&short, "barn")
+            .unwrap_err()
+            .contains("translation"));
         assert!(Extrinsics::parse("cameras: 3", "barn").is_err());
         assert!(Extrinsics::parse(": : :", "barn").is_err());
     }
@@ -355,6 +469,8 @@ mod tests {
             tolerance_ns: 10,
             world_frame: "barn".into(),
             crop: [-10.0, 10.0, -10.0, 10.0, -10.0, 10.0],
+            max_correction: (0.05, 3.0),
+            model_min_z: -10.0,
             icp: IcpParams::default(),
             voxel_leaf_m: 0.01,
             mls: MlsParams::default(),
@@ -384,7 +500,10 @@ mod tests {
             rig.add_cloud(1, plane("b", 105)),
             Err(RigError::NoExtrinsics("b".into()))
         );
-        assert!(matches!(rig.add_cloud(2, plane("b", 105)), Err(RigError::NoStream(2))));
+        assert!(matches!(
+            rig.add_cloud(2, plane("b", 105)),
+            Err(RigError::NoStream(2))
+        ));
         rig.add_transforms(&TfMessage {
             transforms: vec![tf("barn", "b")],
         });
