@@ -408,6 +408,7 @@ fn truth_is_published_with_every_simulated_frame() {
     ]);
     let mut truths = Vec::new();
     let mut cloud_stamps = Vec::new();
+    let mut tfs = Vec::new();
     for m in BagReader::open(&path).expect("bag opens") {
         let m = m.expect("reads");
         match m.topic() {
@@ -422,9 +423,18 @@ fn truth_is_published_with_every_simulated_frame() {
             "/barn/camera/points" => {
                 cloud_stamps.push(m.decode_cloud().expect("cloud").stamp_ns);
             }
+            "/tf_static" => {
+                let tf: livestock_perception::msg::TfMessage = m.decode().expect("TFMessage");
+                tfs.push(tf);
+            }
             other => panic!("unexpected topic {other}"),
         }
     }
+    // The camera's pose, once: barn -> its optical frame.
+    assert_eq!(tfs.len(), 1);
+    assert_eq!(tfs[0].transforms.len(), 1);
+    assert_eq!(tfs[0].transforms[0].header.frame_id, "barn");
+    assert_eq!(tfs[0].transforms[0].child_frame_id, "camera_optical_frame");
     assert_eq!(truths.len(), 3);
     let stamps: Vec<i64> = truths.iter().map(|t| t.header.stamp.to_ns()).collect();
     assert_eq!(stamps, cloud_stamps);

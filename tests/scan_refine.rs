@@ -1,6 +1,7 @@
-//! `scan --refine`: the three-camera rig's views (left, right, top around a cow) written
-//! as PCD + pose files, then the poses of the right and top views perturbed by about
-//! 1.5 cm and 1 degree. Measured as given, the perturbed rig is off; refined by ICP its
+//! `scan --refine`: the three-camera rig's views (left, top, right around a cow, in that
+//! order: the top view overlaps both sides, the right view alone overlaps the left one
+//! only on the floor and the back) written as PCD + pose files, then the poses of the top
+//! and right views perturbed by about 1.5 cm and 1 degree. Measured as given, the perturbed rig is off; refined by ICP its
 //! dimensions come back to those of the true poses.
 
 use anyhow::Result;
@@ -29,16 +30,16 @@ fn rig() -> Result<Vec<(Vec<[f32; 3]>, Rigid)>> {
             ("camera.pitch_deg", "15.0"),
         ],
         [
-            ("seed", "42"),
-            ("camera.position", "[0.0, 1.9, 1.3]"),
-            ("camera.yaw_deg", "-90.0"),
-            ("camera.pitch_deg", "15.0"),
-        ],
-        [
             ("seed", "43"),
             ("camera.position", "[0.0, 0.0, 3.6]"),
             ("camera.yaw_deg", "0.0"),
             ("camera.pitch_deg", "90.0"),
+        ],
+        [
+            ("seed", "42"),
+            ("camera.position", "[0.0, 1.9, 1.3]"),
+            ("camera.yaw_deg", "-90.0"),
+            ("camera.pitch_deg", "15.0"),
         ],
     ];
     let mut views = Vec::new();

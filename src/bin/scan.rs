@@ -30,8 +30,10 @@ options:
   --up x,y,z       the up direction in the world frame (for clouds without floor or legs)
   --ground a,b,c,d the ground plane a x + b y + c z + d = 0 in the world frame
   --refine         refine the given poses by ICP (point-to-plane): each file after the
-                   first is registered onto those before it; a file that does not
-                   register is left out (said on stderr)
+                   first is registered onto those before it (order the files so
+                   each overlaps the ones before it); a file that does not register,
+                   or whose correction exceeds 5 cm or 3 degrees, is left out (said
+                   on stderr)
   --refine-distance M  ICP's largest correspondence distance, m (default 0.05: poses
                    off by up to a few centimetres)
   --help           this text, then the parameters
@@ -43,6 +45,9 @@ confidence), `ground_plane` (the ground in the world frame, unit normal up) and
 measured is NaN: `.nan` in YAML, `null` in JSON. Exit status 1 on any error (a missing
 file, a bad pose file, no animal, no ground found: then give --up or --ground).
 ";
+
+/// The largest correction `--refine` accepts: 5 cm, 3 degrees.
+const MAX_CORRECTION: (f64, f64) = (0.05, 3.0);
 
 fn vector<const N: usize>(flag: &str, text: &str) -> Result<[f64; N]> {
     let values: Vec<f64> = text
@@ -128,7 +133,9 @@ fn run() -> Result<Option<String>> {
                 ..IcpParams::default()
             };
             let views = load_views(&inputs)?;
-            let (merged, corrections) = refine_views(&views, &icp, None)?;
+            // A pose is off by a little: a larger correction is ICP sliding to a wrong
+            // fit (views that overlap only on a floor), and that file is left out.
+            let (merged, corrections) = refine_views(&views, &icp, Some(MAX_CORRECTION))?;
             for (input, c) in inputs.iter().skip(1).zip(&corrections) {
                 match c {
                     Ok(t) => eprintln!(

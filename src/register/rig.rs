@@ -245,6 +245,9 @@ impl RigStitcher {
     }
 }
 
+/// Per view after the first: the ICP correction applied, or why the view was left out.
+pub type Corrections = Vec<Result<Isometry3<f64>, RegisterError>>;
+
 /// ICP refinement of given poses: `views` are already in one world frame by their
 /// poses; each view after the first is registered by ICP onto the views merged before it
 /// (guess: the identity) and merged moved by the correction found. A view whose
@@ -255,7 +258,7 @@ pub fn refine_views(
     views: &[Vec<[f32; 3]>],
     icp: &IcpParams,
     max_correction: Option<(f64, f64)>,
-) -> Result<(Vec<[f32; 3]>, Vec<Result<Isometry3<f64>, RegisterError>>), StitchError> {
+) -> Result<(Vec<[f32; 3]>, Corrections), StitchError> {
     icp.validate()?;
     let mut merged: Vec<[f32; 3]> = Vec::new();
     let mut corrections = Vec::new();
