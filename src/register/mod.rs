@@ -27,6 +27,7 @@ mod coarse;
 mod icp;
 pub mod mls;
 mod nearest;
+pub mod rig;
 pub mod stitch;
 
 pub use coarse::coarse_guess;
