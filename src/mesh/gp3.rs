@@ -1,8 +1,10 @@
 //! Greedy projection triangulation with the parameters and neighbourhood rules of PCL's
 //! `GreedyProjectionTriangulation` (Marton, Rusu and Beetz 2009), built as a local
 //! Delaunay triangulation: each point's neighbourhood is projected on its tangent plane
-//! and triangulated there (spade's Delaunay), and the triangles around the point are its
-//! proposal; the proposals are then stitched into one mesh ([`super::stitch`]).
+//! and the triangles around the point in the Delaunay triangulation there (its star,
+//! found directly as the convex hull of the neighbours inverted about the point, see
+//! [`delaunay_star`]; the same triangles a full triangulation such as spade's gives) are
+//! its proposal; the proposals are then stitched into one mesh ([`super::stitch`]).
 //!
 //! What PCL's parameters mean here, as in PCL:
 //! - a point's neighbours are its `max_nearest_neighbors` nearest points, of which only
@@ -25,7 +27,6 @@ use super::stitch::{stitch, Candidate};
 use super::{v3, Mesh, MeshError};
 use crate::camera::shapes::Vec3;
 use crate::spatial::PointTree;
-use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation};
 
 /// PCL's `GreedyProjectionTriangulation` parameters.
 ///
@@ -116,18 +117,6 @@ impl GreedyParams {
     }
 }
 
-/// A neighbour projected on the tangent plane, for spade.
-struct Projected {
-    uv: Point2<f64>,
-}
-
-impl HasPosition for Projected {
-    type Scalar = f64;
-    fn position(&self) -> Point2<f64> {
-        self.uv
-    }
-}
-
 /// The usable points: finite, with a finite non-zero normal, exact duplicates merged.
 /// Returns their input indices and unit normals.
 pub(crate) fn usable_points(
@@ -204,6 +193,27 @@ pub(crate) fn angles(a: &Vec3, b: &Vec3, c: &Vec3) -> [f64; 3] {
     [ang(a, b, c), ang(b, c, a), ang(c, a, b)]
 }
 
+/// The triangle's smallest and largest angles, radians (as [`angles`] gives them, with
+/// two arc cosines instead of three: the angle falls as its cosine rises).
+fn angle_range(a: &Vec3, b: &Vec3, c: &Vec3) -> (f64, f64) {
+    let cos = |p: &Vec3, q: &Vec3, r: &Vec3| {
+        let (u, v) = (q - p, r - p);
+        let d = u.norm() * v.norm();
+        if d > 0.0 {
+            (u.dot(&v) / d).clamp(-1.0, 1.0)
+        } else {
+            1.0
+        }
+    };
+    let cs = [cos(a, b, c), cos(b, c, a), cos(c, a, b)];
+    let (lo, hi) = cs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        });
+    (hi.acos(), lo.acos())
+}
+
 /// Triangulates `points` (with one normal each) by greedy projection.
 ///
 /// Errors: mismatched normals, bad parameters, fewer than 3 usable points, or no
@@ -223,6 +233,9 @@ pub fn greedy_projection(
     let cos_surface = params.max_surface_angle_rad.cos();
     let mut candidates: Vec<Candidate> = Vec::with_capacity(pts.len() * 6);
     let mut local: Vec<u32> = Vec::with_capacity(params.max_nearest_neighbors);
+    let mut uv: Vec<[f64; 2]> = Vec::with_capacity(params.max_nearest_neighbors);
+    let mut scratch = StarScratch::default();
+    let mut star: Vec<(u32, u32)> = Vec::new();
     for i in 0..pts.len() {
         let p = &pos[i];
         let n = &normal[i];
@@ -253,52 +266,18 @@ pub fn greedy_projection(
         // counter-clockwise seen from the side n points to.
         let u = unit_orthogonal(n);
         let v = n.cross(&u);
-        let mut dt: DelaunayTriangulation<Projected> = DelaunayTriangulation::new();
-        // Vertex handle index -> local point (usize::MAX: the query point itself).
-        let mut owner: Vec<usize> = Vec::with_capacity(local.len() + 1);
-        if dt
-            .insert(Projected {
-                uv: Point2::new(0.0, 0.0),
-            })
-            .is_err()
-        {
-            continue;
-        }
-        owner.push(usize::MAX);
-        for (k, &j) in local.iter().enumerate() {
+        uv.clear();
+        uv.extend(local.iter().map(|&j| {
             let d = pos[j as usize] - p;
-            let uv = Point2::new(d.dot(&u), d.dot(&v));
-            let before = dt.num_vertices();
-            if let Ok(h) = dt.insert(Projected { uv }) {
-                if h.index() == before {
-                    owner.push(k);
-                }
-            }
-        }
-        let origin = dt.vertices().next().map(|h| h.fix());
-        let Some(origin) = origin else { continue };
-        for e in dt.vertex(origin).out_edges() {
-            let Some(face) = e.face().as_inner() else {
-                continue;
-            };
-            let vs = face.vertices();
-            // Rotate so the query point comes first (spade gives counter-clockwise order).
-            let Some(at) = vs.iter().position(|h| h.fix() == origin) else {
-                continue;
-            };
-            let b = owner[vs[(at + 1) % 3].fix().index()];
-            let c = owner[vs[(at + 2) % 3].fix().index()];
-            if b == usize::MAX || c == usize::MAX {
-                continue;
-            }
-            let (jb, jc) = (local[b] as usize, local[c] as usize);
+            [d.dot(&u), d.dot(&v)]
+        }));
+        delaunay_star(&uv, &mut scratch, &mut star);
+        for &(b, c) in &star {
+            let (jb, jc) = (local[b as usize] as usize, local[c as usize] as usize);
             if (pos[jb] - pos[jc]).norm_squared() > r_sq {
                 continue;
             }
-            let ang = angles(p, &pos[jb], &pos[jc]);
-            let (lo, hi) = ang.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &a| {
-                (lo.min(a), hi.max(a))
-            });
+            let (lo, hi) = angle_range(p, &pos[jb], &pos[jc]);
             if lo < params.min_angle_rad || hi > params.max_angle_rad || lo <= 0.0 {
                 continue;
             }
@@ -320,6 +299,108 @@ pub fn greedy_projection(
         .map(|t| t.map(|k| index[k as usize]))
         .collect();
     Ok(Mesh::from_indexed(points, &global))
+}
+
+/// Scratch space of [`delaunay_star`], reused from point to point.
+#[derive(Default)]
+pub(crate) struct StarScratch {
+    /// Inverted neighbours: (x, y, local index); the origin has index `u32::MAX`.
+    inv: Vec<([f64; 2], u32)>,
+    hull: Vec<usize>,
+}
+
+/// The triangles around the origin in the Delaunay triangulation of the origin and the
+/// projected neighbours `uv`: pairs `(b, c)` of indices into `uv`, each making the
+/// triangle `(origin, b, c)` counter-clockwise. Pushed onto `out` (cleared first).
+///
+/// A circle through the origin inverts (about the origin) to a line, its inside to the
+/// half-plane away from the origin. So `(origin, b, c)` has an empty circumcircle exactly
+/// when the line through the inverted `b` and `c` has every other inverted point and the
+/// origin on one side: when the two are consecutive vertices of the convex hull of the
+/// inverted points and the origin, on an edge not at the origin. Inversion keeps each
+/// point's direction from the origin, so the hull's counter-clockwise order is the
+/// triangles'. A neighbour at the origin, or at the same place as a nearer one (earlier
+/// in `uv`), is left out, as the triangulation would merge it. Of four or more points on
+/// one circle (collinear on the hull) the middle ones are left out, one of the valid
+/// Delaunay choices.
+pub(crate) fn delaunay_star(uv: &[[f64; 2]], scratch: &mut StarScratch, out: &mut Vec<(u32, u32)>) {
+    out.clear();
+    let inv = &mut scratch.inv;
+    inv.clear();
+    inv.push(([0.0, 0.0], u32::MAX));
+    for (k, p) in uv.iter().enumerate() {
+        let d = p[0] * p[0] + p[1] * p[1];
+        if !(d > 0.0) {
+            continue;
+        }
+        let w = [p[0] / d, p[1] / d];
+        if w[0].is_finite() && w[1].is_finite() {
+            inv.push((w, k as u32));
+        }
+    }
+    if inv.len() < 3 {
+        return;
+    }
+    inv.sort_unstable_by(|a, b| {
+        a.0[0]
+            .total_cmp(&b.0[0])
+            .then(a.0[1].total_cmp(&b.0[1]))
+            .then(a.1.cmp(&b.1))
+    });
+    // The origin (index u32::MAX) sorts after a neighbour at the same place, so the
+    // nearest of equal points comes first; keep it.
+    inv.dedup_by(|b, a| a.0 == b.0);
+    let n = inv.len();
+    if n < 3 {
+        return;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    // Andrew's monotone chain, counter-clockwise, collinear points dropped.
+    let hull = &mut scratch.hull;
+    hull.clear();
+    for i in 0..n {
+        while hull.len() >= 2
+            && cross(
+                inv[hull[hull.len() - 2]].0,
+                inv[hull[hull.len() - 1]].0,
+                inv[i].0,
+            ) <= 0.0
+        {
+            hull.pop();
+        }
+        hull.push(i);
+    }
+    let lower = hull.len() + 1;
+    for i in (0..n - 1).rev() {
+        while hull.len() >= lower
+            && cross(
+                inv[hull[hull.len() - 2]].0,
+                inv[hull[hull.len() - 1]].0,
+                inv[i].0,
+            ) <= 0.0
+        {
+            hull.pop();
+        }
+        hull.push(i);
+    }
+    hull.pop(); // the first point again
+    let m = hull.len();
+    if m < 2 {
+        return;
+    }
+    for k in 0..m {
+        let (b, c) = (inv[hull[k]].1, inv[hull[(k + 1) % m]].1);
+        if b == u32::MAX || c == u32::MAX {
+            continue;
+        }
+        // The origin on the hull edge's line: the three are collinear, no triangle.
+        let (pb, pc) = (uv[b as usize], uv[c as usize]);
+        if pb[0] * pc[1] - pb[1] * pc[0] > 0.0 {
+            out.push((b, c));
+        }
+    }
 }
 
 /// A unit vector orthogonal to unit `n` (Eigen's `unitOrthogonal` choice: zero the
@@ -402,5 +483,74 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    /// The star from the inversion hull is the star spade's full triangulation gives.
+    #[test]
+    fn delaunay_star_matches_a_full_triangulation() {
+        use spade::{DelaunayTriangulation, Point2, Triangulation};
+        let mut state = 0x2545_f491_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut scratch = StarScratch::default();
+        let mut star = Vec::new();
+        for case in 0..300 {
+            let n = 2 + case % 60;
+            // Off-centre in some cases, so the origin is on the hull.
+            let shift = if case % 3 == 0 { 0.4 } else { 0.0 };
+            let uv: Vec<[f64; 2]> = (0..n).map(|_| [next() + shift, next()]).collect();
+            delaunay_star(&uv, &mut scratch, &mut star);
+            let mut ours: Vec<(u32, u32)> = star.clone();
+            ours.sort_unstable();
+            let mut dt: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
+            let origin = dt.insert(Point2::new(0.0, 0.0)).expect("finite");
+            for p in &uv {
+                dt.insert(Point2::new(p[0], p[1])).expect("finite");
+            }
+            let mut theirs: Vec<(u32, u32)> = dt
+                .vertex(origin)
+                .out_edges()
+                .filter_map(|e| e.face().as_inner())
+                .map(|f| {
+                    let vs = f.vertices();
+                    let at = vs
+                        .iter()
+                        .position(|h| h.fix() == origin)
+                        .expect("at origin");
+                    let b = vs[(at + 1) % 3].fix().index() as u32 - 1;
+                    let c = vs[(at + 2) % 3].fix().index() as u32 - 1;
+                    (b, c)
+                })
+                .collect();
+            theirs.sort_unstable();
+            assert_eq!(ours, theirs, "case {case}");
+        }
+        // Degenerate input: nothing, or only what is there.
+        delaunay_star(&[], &mut scratch, &mut star);
+        assert!(star.is_empty());
+        delaunay_star(&[[0.0, 0.0], [1.0, 0.0]], &mut scratch, &mut star);
+        assert!(star.is_empty());
+        delaunay_star(
+            &[[1.0, 0.0], [-1.0, 0.0], [2.0, 0.0]],
+            &mut scratch,
+            &mut star,
+        );
+        assert!(star.is_empty(), "collinear: {star:?}");
+        delaunay_star(
+            &[[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]],
+            &mut scratch,
+            &mut star,
+        );
+        assert_eq!(star, vec![(0, 1)]);
+        delaunay_star(
+            &[[f64::NAN, 0.0], [1.0, 0.0], [0.0, 1.0]],
+            &mut scratch,
+            &mut star,
+        );
+        assert_eq!(star, vec![(1, 2)]);
     }
 }
