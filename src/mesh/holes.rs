@@ -17,10 +17,9 @@
 
 use super::gp3::angles;
 use super::quality::edge_uses;
-use super::stitch::{edge_key, EdgeMap};
+use super::stitch::{edge_key, face_key, EdgeMap, EdgeSet};
 use super::{v3, Mesh};
 use crate::camera::shapes::Vec3;
-use std::collections::HashSet;
 
 /// The boundary loops of `mesh`, each as its vertices in the order the triangles run
 /// their boundary edges (a chain that does not close, on a badly oriented mesh, is
@@ -64,14 +63,14 @@ pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
 /// documentation); returns how many were closed.
 pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
     let loops = boundary_loops(mesh);
-    let mut edges: HashSet<u64> = edge_uses(&mesh.triangles).keys().copied().collect();
+    let uses = edge_uses(&mesh.triangles);
+    let mut edges: EdgeSet = EdgeSet::with_capacity_and_hasher(uses.len(), Default::default());
+    edges.extend(uses.keys().copied());
     let piece_size = piece_sizes(mesh);
-    let key = |t: &[u32; 3]| {
-        let mut k = *t;
-        k.sort_unstable();
-        k
-    };
-    let mut faces: HashSet<[u32; 3]> = mesh.triangles.iter().map(key).collect();
+    let key = face_key;
+    let mut faces: EdgeSet<u128> =
+        EdgeSet::with_capacity_and_hasher(mesh.triangles.len(), Default::default());
+    faces.extend(mesh.triangles.iter().map(key));
     let mut filled = 0;
     for lp in loops.iter().flat_map(|l| simple_loops(l)) {
         if lp.len() < 3 || lp.len() > max_edges {
@@ -142,7 +141,7 @@ fn simple_loops(lp: &[u32]) -> Vec<Vec<u32>> {
 }
 
 /// Ear-clips polygon `poly` (vertex indices, the patch's orientation), or None.
-fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &HashSet<u64>) -> Option<Vec<[u32; 3]>> {
+fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &EdgeSet) -> Option<Vec<[u32; 3]>> {
     let p3: Vec<Vec3> = poly
         .iter()
         .map(|&i| v3(mesh.vertices[i as usize]))
@@ -170,7 +169,7 @@ fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &HashSet<u64>) -> Option<Vec<[u32
     };
     let mut ring: Vec<usize> = (0..poly.len()).collect();
     let mut out = Vec::with_capacity(poly.len() - 2);
-    let mut used: HashSet<u64> = HashSet::new();
+    let mut used: EdgeSet = EdgeSet::default();
     while ring.len() > 3 {
         let m = ring.len();
         let mut best: Option<(f64, usize)> = None;

@@ -14,7 +14,7 @@
 //!    point normals point to (for most of its area).
 
 use crate::camera::shapes::Vec3;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// A hasher for edge keys (already well mixed by [`edge_key`]'s packing): one
@@ -37,10 +37,24 @@ impl Hasher for EdgeHasher {
     fn write_u32(&mut self, v: u32) {
         self.write_u64(u64::from(v));
     }
+    fn write_u128(&mut self, v: u128) {
+        self.write_u64(v as u64);
+        self.write_u64((v >> 64) as u64);
+    }
 }
 
 /// A map keyed by [`edge_key`] (or by vertex index).
 pub(crate) type EdgeMap<V> = HashMap<u64, V, BuildHasherDefault<EdgeHasher>>;
+
+/// A set of [`edge_key`]s (or of [`face_key`]s).
+pub(crate) type EdgeSet<K = u64> = HashSet<K, BuildHasherDefault<EdgeHasher>>;
+
+/// The key of a triangle whatever its corners' order.
+pub(crate) fn face_key(t: &[u32; 3]) -> u128 {
+    let mut k = *t;
+    k.sort_unstable();
+    (u128::from(k[0]) << 64) | (u128::from(k[1]) << 32) | u128::from(k[2])
+}
 
 /// One local proposal: a triangle counter-clockwise around its proposer's normal.
 #[derive(Debug, Clone, Copy)]
