@@ -360,6 +360,7 @@ mod tests {
             girth: SectionLoop {
                 points: girth,
                 mirrored: true,
+                ..SectionLoop::default()
             },
             rump: SectionLoop::default(),
             notes: Vec::new(),

@@ -296,7 +296,16 @@ pub fn measure_points(
         .filter(|p| (p[0] - girth_s).abs() <= half && p[2] > super::profile::LEG_BAND[1] * height)
         .map(|p| [p[1], p[2]])
         .collect();
-    let mut girth = SectionLoop::default();
+    let mut girth = SectionLoop {
+        plane: Some(super::SectionPlane {
+            centre: frame.centre,
+            forward: frame.forward,
+            left: frame.left,
+            s: girth_s,
+            min_z: super::profile::LEG_BAND[1] * height,
+        }),
+        ..SectionLoop::default()
+    };
     let (mut chest_floor_z, mut chest_width, mut heart_girth) = (f64::NAN, f64::NAN, f64::NAN);
     let mut chest_floor = None;
     let mut floor_seen = false;

@@ -32,6 +32,7 @@
 
 pub mod axis;
 pub mod landmarks;
+pub mod mesh_section;
 pub mod profile;
 pub mod section;
 pub mod weight;
@@ -39,6 +40,7 @@ pub mod weight;
 use crate::msg::{BodySize, Header};
 use crate::params::{ParamError, ParamSpec, ParamValue, Params};
 pub use crate::species::Species;
+pub use mesh_section::{GirthSource, SectionPlane};
 use thiserror::Error;
 
 /// A point in the ground frame, metres.
@@ -80,6 +82,7 @@ pub enum MeasureError {
 /// | `shoulder_drop` | 0.5 | point of shoulder this fraction of the chest depth below the withers |
 /// | `pin_drop` | 0.3 | pin bone this fraction of the chest depth below the hips |
 /// | `both_sides_coverage` | 0.6 | a section seen on both sides covers at least this fraction of directions |
+/// | `girth_source` | points | heart girth on the section's points, or on the mesh's section ([`mesh_section`]) |
 /// | `weight` | Schaeffer; Canul-Solis | see [`weight`] |
 ///
 /// `shoulder_drop` and `pin_drop` are body proportions: the point of shoulder sits about
@@ -99,6 +102,7 @@ pub struct MeasureParams {
     pub shoulder_drop: f64,
     pub pin_drop: f64,
     pub both_sides_coverage: f64,
+    pub girth_source: GirthSource,
     pub weight: weight::WeightParams,
 }
 
@@ -116,6 +120,7 @@ impl Default for MeasureParams {
             shoulder_drop: 0.5,
             pin_drop: 0.3,
             both_sides_coverage: 0.6,
+            girth_source: GirthSource::Points,
             weight: weight::WeightParams::default(),
         }
     }
@@ -175,6 +180,12 @@ impl MeasureParams {
             shoulder_drop: ranged("measure.shoulder_drop", 0.0, 1.0)?,
             pin_drop: ranged("measure.pin_drop", 0.0, 1.0)?,
             both_sides_coverage: ranged("measure.both_sides_coverage", 0.0, 1.0)?,
+            girth_source: {
+                let name = p.string("measure.girth_source")?;
+                GirthSource::from_name(name).ok_or_else(|| {
+                    invalid("measure.girth_source", "must be points or mesh", name)
+                })?
+            },
             weight: weight::WeightParams::from_params(p)?,
         })
     }
@@ -200,6 +211,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         dbl("measure.shoulder_drop", d.shoulder_drop, "point of shoulder this fraction of the chest depth below the withers, in (0, 1)"),
         dbl("measure.pin_drop", d.pin_drop, "pin bone this fraction of the chest depth below the hips, in (0, 1)"),
         dbl("measure.both_sides_coverage", d.both_sides_coverage, "a section covering at least this fraction of directions was seen on both sides, in (0, 1)"),
+        ParamSpec::new("measure.girth_source", ParamValue::String(d.girth_source.name().into()), "heart girth on the girth section's points (points) or on the section of the slab's surface mesh (mesh)"),
     ];
     specs.extend(weight::param_specs());
     specs
@@ -267,6 +279,8 @@ pub struct SectionLoop {
     pub points: Vec<P3>,
     /// True when one side was completed by mirroring across the mid-sagittal plane.
     pub mirrored: bool,
+    /// The section's plane (None: no section was placed).
+    pub plane: Option<SectionPlane>,
 }
 
 /// One animal's measurement.
@@ -357,5 +371,37 @@ pub fn measure(
     species: Species,
     params: &MeasureParams,
 ) -> Result<Measurement, MeasureError> {
-    landmarks::measure_points(points, species, params)
+    let mut m = landmarks::measure_points(points, species, params)?;
+    if params.girth_source == GirthSource::Mesh {
+        girth_on_mesh(&mut m, points, params);
+    }
+    Ok(m)
+}
+
+/// Replaces the heart girth by the perimeter of the mesh's section at the girth plane
+/// ([`mesh_section`]) when the section was seen on both sides; otherwise keeps the
+/// points' answer and says why.
+fn girth_on_mesh(m: &mut Measurement, points: &[[f32; 3]], params: &MeasureParams) {
+    let Some(plane) = m.girth.plane else {
+        return;
+    };
+    if m.girth.mirrored || !m.heart_girth_m.is_finite() {
+        m.notes.push(
+            "heart girth from the points: the girth section was not seen on both sides, so its mesh is not closed round".into(),
+        );
+        return;
+    }
+    match mesh_section::mesh_girth(points, &plane, &crate::mesh::MeshParams::default()) {
+        Ok(s) => {
+            m.heart_girth_m = s.perimeter;
+            m.girth.points = s.hull.iter().map(|q| plane.to_ground(q[0], q[1])).collect();
+            m.estimated_weight_kg =
+                weight::estimate_kg(m.species, m.heart_girth_m, m.body_length_m, &params.weight);
+            m.notes.push(format!(
+                "heart girth on the mesh's section: {} crossing points, {} pieces ({} open, bridged by the tape)",
+                s.crossings, s.pieces, s.open_pieces
+            ));
+        }
+        Err(e) => m.notes.push(format!("heart girth from the points: {e}")),
+    }
 }
