@@ -2,7 +2,10 @@
 //! `livestock_perception::scan`).
 
 use anyhow::{bail, Context, Result};
+use livestock_perception::cloud::Cloud;
 use livestock_perception::measure::Species;
+use livestock_perception::mesh::ros::mesh_cloud;
+use livestock_perception::mesh::MeshParams;
 use livestock_perception::node::args;
 use livestock_perception::params::{help_listing, Params, ParamsFile};
 use livestock_perception::scan::{param_specs, scan_files, GroundHint, ScanInput, ScanParams};
@@ -10,7 +13,7 @@ use std::process::ExitCode;
 
 const USAGE: &str = "\
 usage: scan FILE[@POSE] ... [--species cattle|sheep] [--json] [--up x,y,z]
-            [--ground a,b,c,d] [--ros-args -p name:=value ... --params-file f.yaml]
+            [--ground a,b,c,d] [--mesh OUT.ply|OUT.obj] [--ros-args -p name:=value ... --params-file f.yaml]
 
 Measures one animal from scan files: PCD, PLY (float or double coordinates, any extra
 properties, as Open3D writes them) or text x y z (.txt .xyz .asc .pts .csv). Each file
@@ -24,6 +27,9 @@ options:
   --json           print one JSON object on the last line instead of YAML
   --up x,y,z       the up direction in the world frame (for clouds without floor or legs)
   --ground a,b,c,d the ground plane a x + b y + c z + d = 0 in the world frame
+  --mesh OUT       also write the animal's surface mesh (ground frame; the mesher's
+                   defaults: greedy projection, holes of at most 30 edges closed) to
+                   OUT, binary PLY (.ply) or Wavefront OBJ (.obj)
   --help           this text, then the parameters
 
 Output: the BodySize fields (as msg/BodySize.msg names them, ground frame: z up, ground
@@ -59,6 +65,7 @@ fn run() -> Result<Option<String>> {
     let mut species = Species::Cattle;
     let mut json = false;
     let mut hint = GroundHint::None;
+    let mut mesh_out: Option<std::path::PathBuf> = None;
     let mut it = cli.args.iter();
     while let Some(arg) = it.next() {
         let mut value = || {
@@ -81,6 +88,16 @@ fn run() -> Result<Option<String>> {
                 }
                 hint = GroundHint::Plane(vector::<4>("--ground", value()?)?);
             }
+            "--mesh" => {
+                let path = std::path::PathBuf::from(value()?);
+                match path.extension().and_then(|e| e.to_str()) {
+                    Some("ply" | "obj") => mesh_out = Some(path),
+                    _ => bail!(
+                        "--mesh {}: the file must end in .ply or .obj",
+                        path.display()
+                    ),
+                }
+            }
             other if other.starts_with("--") => {
                 bail!("unknown option '{other}' (see --help)")
             }
@@ -99,6 +116,16 @@ fn run() -> Result<Option<String>> {
     let params = Params::resolve(&param_specs(), "/scan", "scan", &files, &cli.ros.params)?;
     let params = ScanParams::from_params(&params)?;
     let result = scan_files(&inputs, species, hint, &params)?;
+    if let Some(path) = &mesh_out {
+        let cloud = Cloud::new(result.grounded.animal.clone()).with_header("ground", 0);
+        let mesh = mesh_cloud(&cloud, &MeshParams::default())
+            .with_context(|| format!("meshing the animal for --mesh {}", path.display()))?;
+        if path.extension().is_some_and(|e| e == "obj") {
+            mesh.write_obj(path)?;
+        } else {
+            mesh.write_ply(path, "livestock_perception scan: the animal, ground frame")?;
+        }
+    }
     Ok(Some(if json {
         result.to_json() + "\n"
     } else {
