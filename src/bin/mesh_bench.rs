@@ -3,8 +3,8 @@
 //!
 //! Clouds: PCL's `table_scene_lms400_downsampled` (its meshing tutorial cloud), the
 //! Stanford bunny's `bun000` scan, and a simulated cow seen from 16 views around it
-//! (animal points only, in the barn frame), voxel-filtered at 1 cm as the stitcher leaves
-//! it. Normals: ours (`normals::estimate_normals`, k = 20, towards the sensor or, for the
+//! (each frame through the filter node's statistical outlier removal, animal points
+//! only, in the barn frame), voxel-filtered at 1 cm as the stitcher leaves it. Normals: ours (`normals::estimate_normals`, k = 20, towards the sensor or, for the
 //! cow, the barn's origin), written with the points to a PCD file both meshers read.
 //! Both run with `-radius 0.05 -mu 2.5` and PCL's other defaults.
 //!
@@ -14,14 +14,16 @@
 //! the input points, ours and `pcl_compute_hausdorff`'s (the oracle; "-" without PCL);
 //! and the median triangulation time (PCL's as it prints it, without file reading).
 //!
-//! `mesh_bench [--runs N] [--data DIR]` (DIR holds `pcl/` and `stanford_bunny/`; default
+//! `mesh_bench [--runs N] [--data DIR] [--raw-cow]` (`--raw-cow`: the cow's frames
+//! without the statistical outlier filter, sensor outliers and flying pixels kept; DIR holds `pcl/` and `stanford_bunny/`; default
 //! the crate's `tests/data`). PCL's tools are optional: without them only our columns
 //! are filled.
 
 use anyhow::{bail, Context, Result};
 use livestock_perception::camera::{CameraModel, Pose, SimConfig, Simulator, Species, Vec3};
 use livestock_perception::cloud::Cloud;
-use livestock_perception::filter::{voxel_grid, VoxelParams};
+use livestock_perception::filter::statistical::statistical_inliers;
+use livestock_perception::filter::{voxel_grid, StatisticalParams, VoxelParams};
 use livestock_perception::io::{read_cloud, write_cloud};
 use livestock_perception::mesh::vtk::parse_vtk;
 use livestock_perception::mesh::{fill_holes, greedy_projection, quality, GreedyParams, Mesh};
@@ -30,8 +32,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use std::time::{Duration, Instant};
 
-/// A cow rendered from 16 views around it, animal points only, 1 cm voxels.
-fn simulated_cow() -> Result<Vec<[f32; 3]>> {
+/// A cow rendered from 16 views around it, each frame through the statistical outlier
+/// filter (`raw`: not), animal points only, 1 cm voxels.
+fn simulated_cow(raw: bool) -> Result<Vec<[f32; 3]>> {
     let camera = CameraModel::new(320, 240, 60.0, 45.0).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut points = Vec::new();
     for ring in 0..2 {
@@ -49,10 +52,25 @@ fn simulated_cow() -> Result<Vec<[f32; 3]>> {
             let sim = Simulator::new(config);
             let frame = sim.frame(0);
             let objects = sim.scene().objects();
-            for (p, &o) in frame.points.iter().zip(&frame.objects) {
-                if !p[0].is_finite() {
+            // The filter node's statistical outlier removal on the whole frame, as the
+            // stitcher's input has had it: the sensor's outliers (a range anywhere in
+            // 0.3-8 m along the ray) and flying pixels (between the animal's edge and
+            // the background) keep the label of the surface the ray hit, so without it
+            // they are "animal" points metres from the animal.
+            let finite: Vec<(usize, [f32; 3])> = frame
+                .points
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.iter().all(|c| c.is_finite()))
+                .map(|(i, p)| (i, *p))
+                .collect();
+            let xyz: Vec<[f32; 3]> = finite.iter().map(|(_, p)| *p).collect();
+            let inlier = statistical_inliers(&xyz, &StatisticalParams::default());
+            for ((i, p), keep) in finite.iter().zip(inlier) {
+                if !keep && !raw {
                     continue;
                 }
+                let o = frame.objects[*i];
                 if objects
                     .get(o as usize)
                     .is_some_and(|ob| ob.label.is_animal())
@@ -146,6 +164,7 @@ struct Row {
 
 fn run() -> Result<()> {
     let mut runs = 5usize;
+    let mut raw = false;
     let mut data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -153,6 +172,7 @@ fn run() -> Result<()> {
         match a.as_str() {
             "--runs" => runs = value()?.parse().context("--runs")?,
             "--data" => data = PathBuf::from(value()?),
+            "--raw-cow" => raw = true,
             other => bail!("unknown argument '{other}' (see the source's header)"),
         }
     }
@@ -182,7 +202,15 @@ fn run() -> Result<()> {
             finite(read_cloud(&data.join("stanford_bunny/bun000.pcd"))?),
             [0.0, 0.0, 1.0],
         ),
-        ("simulated cow, 16 views".into(), simulated_cow()?, [0.0; 3]),
+        (
+            if raw {
+                "simulated cow, 16 views, unfiltered".into()
+            } else {
+                "simulated cow, 16 views".into()
+            },
+            simulated_cow(raw)?,
+            [0.0; 3],
+        ),
     ];
     let params = GreedyParams::default();
     let mut rows = Vec::new();
