@@ -275,9 +275,14 @@ mod tests {
         );
         assert_eq!(got.pieces, 1);
         assert_eq!(got.open_pieces, 0);
-        // Below the lower limit nothing counts: the upper half only.
+        // Below the lower limit nothing counts: the upper half, closed by its chord.
         let upper = mesh_girth(&pts, &plane(1.0), &MeshParams::default()).expect("meshes");
-        assert!(upper.perimeter < 0.6 * got.perimeter, "{upper:?}");
+        let half = 0.5 * want + 2.0 * a;
+        assert!(
+            (upper.perimeter - half).abs() / half < 5e-3,
+            "{} vs {half}",
+            upper.perimeter
+        );
         assert!(upper.hull.iter().all(|p| p[1] >= 1.0 - 1e-9));
     }
 
