@@ -156,12 +156,16 @@ pub(crate) fn usable_points(
     }
     // Exact duplicates: sort by bit pattern, keep the first of each run.
     let key = |i: u32| points[i as usize].map(|c| (c + 0.0).to_bits());
-    let mut order: Vec<usize> = (0..keep.len()).collect();
-    order.sort_by_key(|&k| (key(keep[k].0), keep[k].0));
+    let mut order: Vec<([u32; 3], u32, usize)> = keep
+        .iter()
+        .enumerate()
+        .map(|(k, (i, _))| (key(*i), *i, k))
+        .collect();
+    order.sort_unstable();
     let mut dup = vec![false; keep.len()];
     for w in order.windows(2) {
-        if key(keep[w[0]].0) == key(keep[w[1]].0) {
-            dup[w[1]] = true;
+        if w[0].0 == w[1].0 {
+            dup[w[1].2] = true;
         }
     }
     let (idx, nrm): (Vec<u32>, Vec<Vec3>) = keep

@@ -145,10 +145,18 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
         s.sort_unstable();
         s
     };
-    cands.sort_unstable_by_key(|c| sorted(&c.tri));
+    // Each proposal's key computed once; ties (one triangle from several corners) in
+    // the order of the corners, so the first orientation kept does not depend on the
+    // sort.
+    let mut keyed: Vec<(u128, [u32; 3], f32)> = cands
+        .drain(..)
+        .map(|c| (face_key(&c.tri), c.tri, c.min_angle))
+        .collect();
+    keyed.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(&b.1)));
     // (votes, best smallest angle, sorted key, oriented triangle)
     let mut groups: Vec<(u32, f32, [u32; 3], [u32; 3])> = Vec::new();
-    for c in &cands {
+    for &(_, tri, min_angle) in &keyed {
+        let c = Candidate { tri, min_angle };
         let key = sorted(&c.tri);
         match groups.last_mut() {
             Some(g) if g.2 == key => {
