@@ -359,6 +359,51 @@ fn rig_measures_the_same_in_any_world_frame() -> Result<()> {
     Ok(())
 }
 
+/// `scan --mesh` writes the animal's surface mesh in the ground frame.
+#[test]
+fn scan_writes_the_animals_mesh() -> Result<()> {
+    let (views, truth) = rig("cattle", "bull", 4)?;
+    let dir = tmp()?;
+    let inputs = write_views(dir.path(), &views, &random_rigid(31))?;
+    let mut args: Vec<String> = inputs
+        .iter()
+        .map(|i| {
+            let pose = i
+                .pose
+                .as_ref()
+                .map_or(String::new(), |p| format!("@{}", p.display()));
+            format!("{}{pose}", i.cloud.display())
+        })
+        .collect();
+    let mesh_path = dir.path().join("animal.ply");
+    args.extend([
+        "--json".into(),
+        "--mesh".into(),
+        mesh_path.display().to_string(),
+    ]);
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (ok, out, err) = scan_bin(&refs)?;
+    assert!(ok, "{err}");
+    assert!(out.contains("\"ground\":\"floor\""), "{out}");
+    // On the ground (z = 0, the floor itself left out) and as high as the animal.
+    let mesh = livestock_perception::camera::mesh::MeshFile::read(&mesh_path)?;
+    assert!(
+        mesh.triangles.len() > 1000,
+        "{} triangles",
+        mesh.triangles.len()
+    );
+    let top = mesh.vertices.iter().map(|v| v.z).fold(f64::MIN, f64::max);
+    let low = mesh.vertices.iter().map(|v| v.z).fold(f64::MAX, f64::min);
+    assert!(low > -0.05 && low < 0.1, "lowest vertex {low}");
+    // The trunk's top at least; a raised head may stand higher.
+    let trunk = truth.withers_height.max(truth.hip_height);
+    assert!(
+        top > 0.97 * trunk && top < 1.5 * trunk,
+        "top {top} vs {trunk}"
+    );
+    Ok(())
+}
+
 /// The floor cropped away, legs kept, in random frames: the ground from the hooves.
 #[test]
 #[ignore = "the stance search finds these grounds within about 1 degree, but the visible hoof bottoms lie 1-3 cm above the floor, unevenly, so the plane is several cm off (bull frame 0: 0.96 deg, 54 mm at the test's reference point)"]
@@ -591,6 +636,11 @@ fn command_line_errors_name_the_problem() -> Result<()> {
     assert!(!ok && err.contains("--up"), "{err}");
     let (ok, _, err) = scan_bin(&[c, "--species", "goat"])?;
     assert!(!ok && err.contains("goat"), "{err}");
+    let (ok, _, err) = scan_bin(&[c, "--mesh", "out.txt"])?;
+    assert!(
+        !ok && err.contains("--mesh out.txt") && err.contains(".ply"),
+        "{err}"
+    );
     // No animal: a floor and a wall only.
     let mut planes = String::new();
     for i in 0..60 {
