@@ -173,8 +173,8 @@ pub fn section_of(mesh: &Mesh, plane: &SectionPlane) -> Option<MeshSection> {
         parent[ra] = rb;
     }
     let mut open = vec![false; id.len()];
-    for v in 0..id.len() {
-        if degree[v] != 2 {
+    for (v, &deg) in degree.iter().enumerate() {
+        if deg != 2 {
             let r = root(&mut parent, v);
             open[r] = true;
         }

@@ -334,7 +334,8 @@ pub(crate) fn delaunay_star(uv: &[[f64; 2]], scratch: &mut StarScratch, out: &mu
     inv.push(([0.0, 0.0], u32::MAX));
     for (k, p) in uv.iter().enumerate() {
         let d = p[0] * p[0] + p[1] * p[1];
-        if !(d > 0.0) {
+        // Also skips NaN.
+        if d.is_nan() || d <= 0.0 {
             continue;
         }
         let w = [p[0] / d, p[1] / d];
