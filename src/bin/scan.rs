@@ -2,7 +2,10 @@
 //! `livestock_perception::scan`).
 
 use anyhow::{bail, Context, Result};
+use livestock_perception::cloud::Cloud;
 use livestock_perception::measure::Species;
+use livestock_perception::mesh::ros::mesh_cloud;
+use livestock_perception::mesh::MeshParams;
 use livestock_perception::node::args;
 use livestock_perception::params::{help_listing, Params, ParamsFile};
 use livestock_perception::register::rig::refine_views;
@@ -14,7 +17,7 @@ use std::process::ExitCode;
 
 const USAGE: &str = "\
 usage: scan FILE[@POSE] ... [--species cattle|sheep] [--json] [--up x,y,z]
-            [--ground a,b,c,d] [--refine [--refine-distance M]]
+            [--ground a,b,c,d] [--refine [--refine-distance M]] [--mesh OUT.ply|OUT.obj]
             [--ros-args -p name:=value ... --params-file f.yaml]
 
 Measures one animal from scan files: PCD, PLY (float or double coordinates, any extra
@@ -36,6 +39,9 @@ options:
                    on stderr)
   --refine-distance M  ICP's largest correspondence distance, m (default 0.05: poses
                    off by up to a few centimetres)
+  --mesh OUT       also write the animal's surface mesh (ground frame; the mesher's
+                   defaults: greedy projection, holes of at most 30 edges closed) to
+                   OUT, binary PLY (.ply) or Wavefront OBJ (.obj)
   --help           this text, then the parameters
 
 Output: the BodySize fields (as msg/BodySize.msg names them, ground frame: z up, ground
@@ -76,6 +82,7 @@ fn run() -> Result<Option<String>> {
     let mut hint = GroundHint::None;
     let mut refine: Option<f64> = None;
     let mut distance = IcpParams::default().max_correspondence_distance_m;
+    let mut mesh_out: Option<std::path::PathBuf> = None;
     let mut it = cli.args.iter();
     while let Some(arg) = it.next() {
         let mut value = || {
@@ -107,6 +114,16 @@ fn run() -> Result<Option<String>> {
                     bail!("--up and --ground cannot both be given");
                 }
                 hint = GroundHint::Plane(vector::<4>("--ground", value()?)?);
+            }
+            "--mesh" => {
+                let path = std::path::PathBuf::from(value()?);
+                match path.extension().and_then(|e| e.to_str()) {
+                    Some("ply" | "obj") => mesh_out = Some(path),
+                    _ => bail!(
+                        "--mesh {}: the file must end in .ply or .obj",
+                        path.display()
+                    ),
+                }
             }
             other if other.starts_with("--") => {
                 bail!("unknown option '{other}' (see --help)")
@@ -154,6 +171,16 @@ fn run() -> Result<Option<String>> {
             scan_points(&merged, used as u32, species, hint, &params)?
         }
     };
+    if let Some(path) = &mesh_out {
+        let cloud = Cloud::new(result.grounded.animal.clone()).with_header("ground", 0);
+        let mesh = mesh_cloud(&cloud, &MeshParams::default())
+            .with_context(|| format!("meshing the animal for --mesh {}", path.display()))?;
+        if path.extension().is_some_and(|e| e == "obj") {
+            mesh.write_obj(path)?;
+        } else {
+            mesh.write_ply(path, "livestock_perception scan: the animal, ground frame")?;
+        }
+    }
     Ok(Some(if json {
         result.to_json() + "\n"
     } else {

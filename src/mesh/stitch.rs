@@ -14,7 +14,7 @@
 //!    point normals point to (for most of its area).
 
 use crate::camera::shapes::Vec3;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// A hasher for edge keys (already well mixed by [`edge_key`]'s packing): one
@@ -37,10 +37,24 @@ impl Hasher for EdgeHasher {
     fn write_u32(&mut self, v: u32) {
         self.write_u64(u64::from(v));
     }
+    fn write_u128(&mut self, v: u128) {
+        self.write_u64(v as u64);
+        self.write_u64((v >> 64) as u64);
+    }
 }
 
 /// A map keyed by [`edge_key`] (or by vertex index).
 pub(crate) type EdgeMap<V> = HashMap<u64, V, BuildHasherDefault<EdgeHasher>>;
+
+/// A set of [`edge_key`]s (or of [`face_key`]s).
+pub(crate) type EdgeSet<K = u64> = HashSet<K, BuildHasherDefault<EdgeHasher>>;
+
+/// The key of a triangle whatever its corners' order.
+pub(crate) fn face_key(t: &[u32; 3]) -> u128 {
+    let mut k = *t;
+    k.sort_unstable();
+    (u128::from(k[0]) << 64) | (u128::from(k[1]) << 32) | u128::from(k[2])
+}
 
 /// One local proposal: a triangle counter-clockwise around its proposer's normal.
 #[derive(Debug, Clone, Copy)]
@@ -131,10 +145,18 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
         s.sort_unstable();
         s
     };
-    cands.sort_unstable_by_key(|c| sorted(&c.tri));
+    // Each proposal's key computed once; ties (one triangle from several corners) in
+    // the order of the corners, so the first orientation kept does not depend on the
+    // sort.
+    let mut keyed: Vec<(u128, [u32; 3], f32)> = cands
+        .drain(..)
+        .map(|c| (face_key(&c.tri), c.tri, c.min_angle))
+        .collect();
+    keyed.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(&b.1)));
     // (votes, best smallest angle, sorted key, oriented triangle)
     let mut groups: Vec<(u32, f32, [u32; 3], [u32; 3])> = Vec::new();
-    for c in &cands {
+    for &(_, tri, min_angle) in &keyed {
+        let c = Candidate { tri, min_angle };
         let key = sorted(&c.tri);
         match groups.last_mut() {
             Some(g) if g.2 == key => {
