@@ -178,10 +178,7 @@ pub fn chain(max_range_m: f32) -> Chain {
             }),
             Stage::StatisticalOutlier(StatisticalParams {
                 mean_k: 60,
-                stddev_mul: std::env::var("SOR_MUL")
-                    .ok()
-                    .and_then(|v| v.parse().ok())
-                    .unwrap_or(1.0),
+                stddev_mul: 1.0,
             }),
             Stage::VoxelGrid(VoxelParams::default()),
         ],
