@@ -285,7 +285,6 @@ fn the_library_tool_builds_describes_and_prints_signatures() {
 /// and an `animal/detections` array for each (empty for the second). Looping: a frame
 /// sent before every endpoint has matched may be lost; what arrives must be right.
 #[test]
-#[ignore = "bag record cannot record vision_msgs/msg/Detection3DArray yet (not among msg::any's known types): the detections never arrive; animal/points does"]
 fn over_dds_clusters_in_animal_and_detections_out() {
     use livestock_perception::bag::BagWriter;
     use livestock_perception::node::qos;

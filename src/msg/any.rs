@@ -2,8 +2,8 @@
 //! recorder, the player and `topic echo` handle.
 
 use super::{
-    from_cdr, shape, to_cdr, yaml, BodySize, CdrError, Marker, MarkerArray, ModelCoefficients,
-    PointCloud2, RosMessage,
+    from_cdr, shape, to_cdr, yaml, BodySize, CdrError, Detection3DArray, Marker, MarkerArray,
+    ModelCoefficients, PointCloud2, RosMessage, TfMessage,
 };
 
 /// One decoded message of a known type.
@@ -15,6 +15,8 @@ pub enum AnyMessage {
     MarkerArray(MarkerArray),
     Marker(Box<Marker>),
     ShapeMesh(shape::Mesh),
+    Detection3DArray(Detection3DArray),
+    TfMessage(TfMessage),
 }
 
 /// The type names [`AnyMessage`] can hold.
@@ -25,6 +27,8 @@ pub const KNOWN_TYPES: &[&str] = &[
     MarkerArray::TYPE_NAME,
     Marker::TYPE_NAME,
     shape::Mesh::TYPE_NAME,
+    Detection3DArray::TYPE_NAME,
+    TfMessage::TYPE_NAME,
 ];
 
 /// `pkg/Type` or `pkg/msg/Type` as `pkg/msg/Type`.
@@ -47,6 +51,8 @@ impl AnyMessage {
             MarkerArray::TYPE_NAME => from_cdr(payload).map(AnyMessage::MarkerArray),
             Marker::TYPE_NAME => from_cdr(payload).map(|m| AnyMessage::Marker(Box::new(m))),
             shape::Mesh::TYPE_NAME => from_cdr(payload).map(AnyMessage::ShapeMesh),
+            Detection3DArray::TYPE_NAME => from_cdr(payload).map(AnyMessage::Detection3DArray),
+            TfMessage::TYPE_NAME => from_cdr(payload).map(AnyMessage::TfMessage),
             _ => return None,
         })
     }
@@ -59,6 +65,8 @@ impl AnyMessage {
             AnyMessage::MarkerArray(_) => MarkerArray::TYPE_NAME,
             AnyMessage::Marker(_) => Marker::TYPE_NAME,
             AnyMessage::ShapeMesh(_) => shape::Mesh::TYPE_NAME,
+            AnyMessage::Detection3DArray(_) => Detection3DArray::TYPE_NAME,
+            AnyMessage::TfMessage(_) => TfMessage::TYPE_NAME,
         }
     }
 
@@ -70,6 +78,8 @@ impl AnyMessage {
             AnyMessage::MarkerArray(m) => to_cdr(m),
             AnyMessage::Marker(m) => to_cdr(m.as_ref()),
             AnyMessage::ShapeMesh(m) => to_cdr(m),
+            AnyMessage::Detection3DArray(m) => to_cdr(m),
+            AnyMessage::TfMessage(m) => to_cdr(m),
         }
     }
 
@@ -82,6 +92,8 @@ impl AnyMessage {
             AnyMessage::MarkerArray(m) => yaml::marker_array(m),
             AnyMessage::Marker(m) => yaml::marker(m),
             AnyMessage::ShapeMesh(m) => yaml::shape_mesh_summary(m),
+            AnyMessage::Detection3DArray(m) => yaml::detection3d_array(m),
+            AnyMessage::TfMessage(m) => yaml::tf_message(m),
         }
     }
 
@@ -101,6 +113,14 @@ impl AnyMessage {
             AnyMessage::Marker(m) => m.header.stamp.to_ns(),
             // A shape_msgs/Mesh has no header.
             AnyMessage::ShapeMesh(_) => 0,
+            AnyMessage::Detection3DArray(m) => m.header.stamp.to_ns(),
+            // A TFMessage has no header of its own: its newest transform's stamp.
+            AnyMessage::TfMessage(m) => m
+                .transforms
+                .iter()
+                .map(|t| t.header.stamp.to_ns())
+                .max()
+                .unwrap_or(0),
         }
     }
 }
@@ -127,6 +147,19 @@ mod tests {
                     vertex_indices: [0, 1, 2],
                 }],
                 vertices: vec![super::super::Point::default(); 3],
+            }),
+            AnyMessage::Detection3DArray(Detection3DArray {
+                detections: vec![super::super::Detection3D {
+                    id: "1".into(),
+                    ..Default::default()
+                }],
+                ..Detection3DArray::default()
+            }),
+            AnyMessage::TfMessage(TfMessage {
+                transforms: vec![super::super::TransformStamped {
+                    child_frame_id: "camera".into(),
+                    ..Default::default()
+                }],
             }),
         ];
         for m in msgs {

@@ -71,6 +71,7 @@ impl RosMessage for TransformStamped {
 
 /// `tf2_msgs/msg/TFMessage`: what `/tf` and `/tf_static` carry.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "TFMessage")]
 pub struct TfMessage {
     pub transforms: Vec<TransformStamped>,
 }

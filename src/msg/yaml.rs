@@ -1,7 +1,10 @@
 //! Messages as YAML, the way `ros2 topic echo` prints them. A PointCloud2 is printed as
 //! a summary (layout and point count) instead of its data bytes.
 
-use super::{BodySize, ColorRGBA, Header, Marker, MarkerArray, ModelCoefficients, PointCloud2};
+use super::{
+    BodySize, ColorRGBA, Detection3DArray, Header, Marker, MarkerArray, ModelCoefficients,
+    PointCloud2, Pose, TfMessage,
+};
 use std::fmt::Write;
 
 /// A float as Python's repr prints it (`1.0`, `0.03`, `.nan`, `.inf`).
@@ -170,35 +173,36 @@ fn y_bytes(b: &[u8]) -> Y {
     }
 }
 
+fn y_quaternion(x: f64, y: f64, z: f64, w: f64) -> Y {
+    Y::M(
+        [("x", x), ("y", y), ("z", z), ("w", w)]
+            .into_iter()
+            .map(|(n, v)| (n, Y::S(float(v))))
+            .collect(),
+    )
+}
+
+fn y_pose(p: &Pose) -> Y {
+    let q = &p.orientation;
+    Y::M(vec![
+        (
+            "position",
+            y_f64s(["x", "y", "z"], [p.position.x, p.position.y, p.position.z]),
+        ),
+        ("orientation", y_quaternion(q.x, q.y, q.z, q.w)),
+    ])
+}
+
 fn y_marker(m: &Marker) -> Y {
     let s = |v: String| Y::S(v);
     let xyz = ["x", "y", "z"];
-    let p = &m.pose;
-    let q = &p.orientation;
     Y::M(vec![
         ("header", y_header(&m.header)),
         ("ns", s(string(&m.ns))),
         ("id", s(m.id.to_string())),
         ("type", s(m.type_.to_string())),
         ("action", s(m.action.to_string())),
-        (
-            "pose",
-            Y::M(vec![
-                (
-                    "position",
-                    y_f64s(xyz, [p.position.x, p.position.y, p.position.z]),
-                ),
-                (
-                    "orientation",
-                    Y::M(
-                        [("x", q.x), ("y", q.y), ("z", q.z), ("w", q.w)]
-                            .into_iter()
-                            .map(|(n, v)| (n, Y::S(float(v))))
-                            .collect(),
-                    ),
-                ),
-            ]),
-        ),
+        ("pose", y_pose(&m.pose)),
         ("scale", y_f64s(xyz, [m.scale.x, m.scale.y, m.scale.z])),
         ("color", y_color(&m.color)),
         (
@@ -275,6 +279,99 @@ pub fn marker(m: &Marker) -> String {
     if let Y::M(fields) = y_marker(m) {
         write_map(&mut out, &fields, 0);
     }
+    out
+}
+
+/// A vision_msgs/Detection3DArray as `ros2 topic echo` prints it.
+pub fn detection3d_array(m: &Detection3DArray) -> String {
+    let xyz = ["x", "y", "z"];
+    let detection = |d: &super::Detection3D| {
+        let results = d
+            .results
+            .iter()
+            .map(|r| {
+                Y::M(vec![
+                    (
+                        "hypothesis",
+                        Y::M(vec![
+                            ("class_id", Y::S(string(&r.hypothesis.class_id))),
+                            ("score", Y::S(float(r.hypothesis.score))),
+                        ]),
+                    ),
+                    (
+                        "pose",
+                        Y::M(vec![
+                            ("pose", y_pose(&r.pose.pose)),
+                            (
+                                "covariance",
+                                Y::L(
+                                    r.pose
+                                        .covariance
+                                        .0
+                                        .iter()
+                                        .map(|c| Y::S(float(*c)))
+                                        .collect(),
+                                ),
+                            ),
+                        ]),
+                    ),
+                ])
+            })
+            .collect();
+        let b = &d.bbox;
+        Y::M(vec![
+            ("header", y_header(&d.header)),
+            ("results", Y::L(results)),
+            (
+                "bbox",
+                Y::M(vec![
+                    ("center", y_pose(&b.center)),
+                    ("size", y_f64s(xyz, [b.size.x, b.size.y, b.size.z])),
+                ]),
+            ),
+            ("id", Y::S(string(&d.id))),
+        ])
+    };
+    let mut out = String::new();
+    write_map(
+        &mut out,
+        &[
+            ("header", y_header(&m.header)),
+            (
+                "detections",
+                Y::L(m.detections.iter().map(detection).collect()),
+            ),
+        ],
+        0,
+    );
+    out
+}
+
+/// A tf2_msgs/TFMessage as `ros2 topic echo` prints it.
+pub fn tf_message(m: &TfMessage) -> String {
+    let transform = |t: &super::TransformStamped| {
+        let (v, q) = (&t.transform.translation, &t.transform.rotation);
+        Y::M(vec![
+            ("header", y_header(&t.header)),
+            ("child_frame_id", Y::S(string(&t.child_frame_id))),
+            (
+                "transform",
+                Y::M(vec![
+                    ("translation", y_f64s(["x", "y", "z"], [v.x, v.y, v.z])),
+                    ("rotation", y_quaternion(q.x, q.y, q.z, q.w)),
+                ]),
+            ),
+        ])
+    };
+    let mut out = String::new();
+    write_map(
+        &mut out,
+        &[(
+            "transforms",
+            Y::L(m.transforms.iter().map(transform).collect()),
+        )],
+        0,
+    );
     out
 }
 

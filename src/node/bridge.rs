@@ -12,7 +12,8 @@ use super::{qos, Shutdown};
 use crate::bag::{bag_info, BagReader, BagWriteOptions, BagWriter, Qos, TopicHandle};
 use crate::msg::any::{canonical, is_known, AnyMessage};
 use crate::msg::{
-    shape, BodySize, Marker, MarkerArray, ModelCoefficients, PointCloud2, RosMessage,
+    shape, BodySize, Detection3DArray, Marker, MarkerArray, ModelCoefficients, PointCloud2,
+    RosMessage, TfMessage,
 };
 use anyhow::{anyhow, bail, Result};
 use ros2_client::Subscription;
@@ -157,6 +158,8 @@ pub enum AnySubscription {
     MarkerArray(Subscription<MarkerArray>),
     Marker(Subscription<Marker>),
     ShapeMesh(Subscription<shape::Mesh>),
+    Detection3DArray(Subscription<Detection3DArray>),
+    TfMessage(Subscription<TfMessage>),
 }
 
 impl AnySubscription {
@@ -188,6 +191,14 @@ impl AnySubscription {
             shape::Mesh::TYPE_NAME => {
                 AnySubscription::ShapeMesh(dds.subscription(topic, shape::Mesh::TYPE_NAME, q)?)
             }
+            Detection3DArray::TYPE_NAME => AnySubscription::Detection3DArray(dds.subscription(
+                topic,
+                Detection3DArray::TYPE_NAME,
+                q,
+            )?),
+            TfMessage::TYPE_NAME => {
+                AnySubscription::TfMessage(dds.subscription(topic, TfMessage::TYPE_NAME, q)?)
+            }
             other => bail!("cannot subscribe to {topic}: type {other} is not one this tool knows"),
         })
     }
@@ -218,6 +229,13 @@ impl AnySubscription {
             AnySubscription::ShapeMesh(s) => {
                 s.take().map_err(e)?.map(|(m, _)| AnyMessage::ShapeMesh(m))
             }
+            AnySubscription::Detection3DArray(s) => s
+                .take()
+                .map_err(e)?
+                .map(|(m, _)| AnyMessage::Detection3DArray(m)),
+            AnySubscription::TfMessage(s) => {
+                s.take().map_err(e)?.map(|(m, _)| AnyMessage::TfMessage(m))
+            }
         })
     }
 
@@ -229,6 +247,8 @@ impl AnySubscription {
             AnySubscription::MarkerArray(s) => Waiter::new(s),
             AnySubscription::Marker(s) => Waiter::new(s),
             AnySubscription::ShapeMesh(s) => Waiter::new(s),
+            AnySubscription::Detection3DArray(s) => Waiter::new(s),
+            AnySubscription::TfMessage(s) => Waiter::new(s),
         }
     }
 }
