@@ -451,15 +451,15 @@ mod tests {
         let e = Extrinsics::parse(text, "barn").expect("parses");
         assert_eq!(e["left"].translation.vector.y, -3.0);
         assert!(Extrinsics::parse(text, "ground")
-            .unwrap_err()
+            .expect_err("another world frame")
             .contains("world_frame"));
         let bad = text.replace("[0.0, 0.0, 0.0, 1.0]", "[0.0, 0.0, 0.0, 2.0]");
         assert!(Extrinsics::parse(&bad, "barn")
-            .unwrap_err()
+            .expect_err("not a unit quaternion")
             .contains("'left'"));
         let short = text.replace("[0, -3.0, 1.3]", "[0, -3.0]");
         assert!(Extrinsics::parse(&short, "barn")
-            .unwrap_err()
+            .expect_err("two numbers")
             .contains("translation"));
         assert!(Extrinsics::parse("cameras: 3", "barn").is_err());
         assert!(Extrinsics::parse(": : :", "barn").is_err());
