@@ -22,6 +22,10 @@ launch:
     default: "2.0"
     description: "frames per second each camera publishes (a set of three takes the stitcher a few hundred ms)"
 - arg:
+    name: "sync_tolerance_s"
+    default: "0.3"
+    description: "clouds whose stamps lie within this are one set, s: the simulated cameras are free-running processes with no common trigger, so their stamps lie up to half a period apart (a hardware-triggered rig: 0.02)"
+- arg:
     name: "species"
     default: "cattle"
     description: "the animal in the simulated scene and the one measured: cattle or sheep"
@@ -114,6 +118,7 @@ launch:
     # The first is the reference the others are refined onto.
     - {name: "rig.topics", value: "[left/points_filtered,front/points_filtered,top/points_filtered]"}
     - {name: "rig.world_frame", value: "barn"}
+    - {name: "rig.sync_tolerance_s", value: "$(var sync_tolerance_s)"}
     # The race: the back wall (y = 2 m) and the stall bars (y = 0.9 m) out; the floor
     # kept for registration (it holds the views together), cut from the model (z < 3 cm).
     - {name: "rig.crop", value: "[-1.8, 1.8, -0.8, 0.8, -0.05, 2.2]"}
