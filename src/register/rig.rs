@@ -11,10 +11,9 @@
 //! squares. A view whose registration fails, or whose correction is larger than the
 //! extrinsics can be off, is reported and left out of the model.
 
-use super::stitch::{ApproximateSync, StitchError};
+use super::stitch::{thin, ApproximateSync, StitchError};
 use super::{moving_least_squares, IcpParams, MlsParams, RegisterError};
 use crate::cloud::Cloud;
-use crate::filter::{voxel_grid, FilterError, VoxelParams};
 use crate::msg::TfMessage;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::collections::{BTreeMap, VecDeque};
@@ -315,17 +314,6 @@ pub fn refine_views(
         }
     }
     Ok((merged, corrections))
-}
-
-fn thin(points: Vec<[f32; 3]>, leaf_m: f64) -> Result<Vec<[f32; 3]>, FilterError> {
-    let cloud = voxel_grid(
-        &Cloud::new(points),
-        &VoxelParams {
-            leaf_size_m: leaf_m,
-            min_points_per_voxel: 0,
-        },
-    )?;
-    Ok(cloud.points().to_vec())
 }
 
 /// The finite points of a camera-frame cloud moved into the world and kept inside `crop`.

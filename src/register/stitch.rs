@@ -113,7 +113,8 @@ fn moved(points: &[[f32; 3]], by: &Isometry3<f64>) -> Vec<[f32; 3]> {
         .collect()
 }
 
-fn thin(points: Vec<[f32; 3]>, leaf_m: f64) -> Result<Vec<[f32; 3]>, FilterError> {
+/// `points` thinned by a voxel grid of `leaf_m` (centroids, every voxel kept).
+pub(crate) fn thin(points: Vec<[f32; 3]>, leaf_m: f64) -> Result<Vec<[f32; 3]>, FilterError> {
     let cloud = voxel_grid(
         &Cloud::new(points),
         &VoxelParams {
