@@ -363,32 +363,27 @@ pub(crate) fn delaunay_star(uv: &[[f64; 2]], scratch: &mut StarScratch, out: &mu
         (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
     };
     // Andrew's monotone chain, counter-clockwise, collinear points dropped.
+    // Adds point i, first dropping the corners it makes clockwise (never below `keep`).
+    let push_hull = |hull: &mut Vec<usize>, keep: usize, i: usize| {
+        while hull.len() >= keep
+            && cross(
+                inv[hull[hull.len() - 2]].0,
+                inv[hull[hull.len() - 1]].0,
+                inv[i].0,
+            ) <= 0.0
+        {
+            hull.pop();
+        }
+        hull.push(i);
+    };
     let hull = &mut scratch.hull;
     hull.clear();
     for i in 0..n {
-        while hull.len() >= 2
-            && cross(
-                inv[hull[hull.len() - 2]].0,
-                inv[hull[hull.len() - 1]].0,
-                inv[i].0,
-            ) <= 0.0
-        {
-            hull.pop();
-        }
-        hull.push(i);
+        push_hull(hull, 2, i);
     }
     let lower = hull.len() + 1;
     for i in (0..n - 1).rev() {
-        while hull.len() >= lower
-            && cross(
-                inv[hull[hull.len() - 2]].0,
-                inv[hull[hull.len() - 1]].0,
-                inv[i].0,
-            ) <= 0.0
-        {
-            hull.pop();
-        }
-        hull.push(i);
+        push_hull(hull, lower, i);
     }
     hull.pop(); // the first point again
     let m = hull.len();
