@@ -416,17 +416,17 @@ fn refine(
 
 /// Height of the band above a first standing plane in which the feet are looked for
 /// among the unfiltered points, fraction of the animal's height.
-const SOLE_BAND_UP: f64 = 0.2;
+pub const SOLE_BAND_UP: f64 = 0.2;
 /// ... and how far below that plane (the filters thin the sparse hoof bottoms away, so
 /// the first plane lies above the soles), fraction of the animal's height.
-const SOLE_BAND_DOWN: f64 = 0.06;
+pub const SOLE_BAND_DOWN: f64 = 0.06;
 /// Cell size (metres) in which the feet are grouped on the plane.
-const FOOT_CELL: f64 = 0.03;
+pub const FOOT_CELL: f64 = 0.03;
 /// A foot holds at least this share of the band's points.
 const MIN_FOOT_SHARE: f64 = 0.03;
 /// A sole point has another point of its foot within this height above it (an
 /// isolated point below, a flying pixel, is not a sole), metres.
-const SOLE_SUPPORT_M: f64 = 0.02;
+pub const SOLE_SUPPORT_M: f64 = 0.02;
 /// The feet refine the plane's normal by at most this much (degrees) from the first
 /// plane; a larger turn means the feet were not told apart.
 const MAX_SOLE_TURN_DEG: f64 = 8.0;

@@ -3,7 +3,7 @@
 //! Delaunay triangulation: each point's neighbourhood is projected on its tangent plane
 //! and the triangles around the point in the Delaunay triangulation there (its star,
 //! found directly as the convex hull of the neighbours inverted about the point, see
-//! [`delaunay_star`]; the same triangles a full triangulation such as spade's gives) are
+//! `delaunay_star`; the same triangles a full triangulation such as spade's gives) are
 //! its proposal; the proposals are then stitched into one mesh ([`super::stitch`]).
 //!
 //! What PCL's parameters mean here, as in PCL:
