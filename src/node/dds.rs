@@ -578,6 +578,71 @@ fn first_output_matched(
         .is_none_or(|p| p.reader_count(dds) > 0)
 }
 
+/// The first messages that find no reader on the node's first output are held a moment
+/// ([`HOLD`], at most half of `wait_for_readers`), in case the node downstream subscribes
+/// just after us (it too waited for its readers).
+struct FirstHold {
+    /// Not yet decided (set while `wait_for_readers` is on and nothing has arrived).
+    armed: bool,
+    /// Holding until then, or until the output's reader matches.
+    until: Option<Instant>,
+}
+
+impl FirstHold {
+    fn new(setup: &Setup) -> FirstHold {
+        FirstHold {
+            armed: setup.wait_for_readers().is_some(),
+            until: None,
+        }
+    }
+
+    fn holding(&self) -> bool {
+        self.until.is_some()
+    }
+
+    /// True while the `pending` messages received so far are to be held back.
+    fn holds(
+        &mut self,
+        pending: usize,
+        dds: &DdsNode,
+        pubs: &BTreeMap<&'static str, RawPublisher>,
+        setup: &Setup,
+    ) -> bool {
+        if self.armed && pending > 0 {
+            self.armed = false;
+            if let Some(limit) = setup.wait_for_readers() {
+                if !first_output_matched(dds, pubs, setup) {
+                    self.until = Some(Instant::now() + HOLD.min(limit / 2));
+                }
+            }
+        }
+        if let Some(until) = self.until {
+            if first_output_matched(dds, pubs, setup) {
+                setup.log.info(format!(
+                    "reader on the output matched: {pending} held message(s) go on"
+                ));
+            } else if Instant::now() < until {
+                return true;
+            }
+            self.until = None;
+        }
+        false
+    }
+}
+
+/// Drops the oldest of the messages held beyond [`MAX_HELD`], counting each as a message
+/// received (`received`) and dropped.
+fn trim_held<T>(pending: &mut VecDeque<T>, received: &mut u64, stats: &mut Stats, setup: &Setup) {
+    while pending.len() > MAX_HELD {
+        pending.pop_front();
+        *received += 1;
+        stats.dropped += 1;
+        setup.log.warn(format!(
+            "message {received} dropped: more than {MAX_HELD} held"
+        ));
+    }
+}
+
 /// How a wait for readers ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum ReaderWait {
@@ -659,13 +724,10 @@ pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()>
     let mut out = Outbox::default();
     let mut frames = 0u64;
     let mut stats = Stats::new();
-    // The first frames that find no reader on our output are held a moment, in case the
-    // node downstream subscribes just after us (it too waited for its readers).
     let mut pending: VecDeque<PointCloud2> = VecDeque::new();
-    let mut first = setup.wait_for_readers().is_some();
-    let mut hold: Option<Instant> = None;
+    let mut hold = FirstHold::new(setup);
     while !shutdown.is_stopped() {
-        waiter.wait(if hold.is_some() {
+        waiter.wait(if hold.holding() {
             READER_POLL
         } else {
             Duration::from_millis(100)
@@ -680,33 +742,10 @@ pub fn run_processor<P: Processor>(setup: &Setup, build: Build<P>) -> Result<()>
                     .log
                     .warn(format!("dropped a sample on {topic}: {e:?}")),
             }
-            if pending.len() > MAX_HELD {
-                pending.pop_front();
-                frames += 1;
-                stats.dropped += 1;
-                setup
-                    .log
-                    .warn(format!("frame {frames} dropped: more than {MAX_HELD} held"));
-            }
         }
-        if first && !pending.is_empty() {
-            first = false;
-            if let Some(limit) = setup.wait_for_readers() {
-                if !first_output_matched(&dds, &pubs, setup) {
-                    hold = Some(Instant::now() + HOLD.min(limit / 2));
-                }
-            }
-        }
-        if let Some(until) = hold {
-            if first_output_matched(&dds, &pubs, setup) {
-                setup.log.info(format!(
-                    "reader on the output matched: {} held frame(s) go on",
-                    pending.len()
-                ));
-            } else if Instant::now() < until {
-                continue;
-            }
-            hold = None;
+        trim_held(&mut pending, &mut frames, &mut stats, setup);
+        if hold.holds(pending.len(), &dds, &pubs, setup) {
+            continue;
         }
         while let Some(msg) = pending.pop_front() {
             frames += 1;
@@ -818,11 +857,10 @@ pub fn run_multi<P: MultiProcessor>(setup: &Setup, build: Build<P>) -> Result<()
     let mut messages = 0u64;
     let mut stats = Stats::new();
     let mut pending: VecDeque<(usize, Incoming)> = VecDeque::new();
-    let mut first = setup.wait_for_readers().is_some();
-    let mut hold: Option<Instant> = None;
+    let mut hold = FirstHold::new(setup);
     let mut arrived = Vec::new();
     while !shutdown.is_stopped() {
-        waiter.wait(if hold.is_some() {
+        waiter.wait(if hold.holding() {
             READER_POLL
         } else {
             Duration::from_millis(100)
@@ -845,32 +883,9 @@ pub fn run_multi<P: MultiProcessor>(setup: &Setup, build: Build<P>) -> Result<()
             sub.drain(&topics[k], setup, &mut arrived);
             pending.extend(arrived.drain(..).map(|m| (k, m)));
         }
-        while pending.len() > MAX_HELD {
-            pending.pop_front();
-            messages += 1;
-            stats.dropped += 1;
-            setup.log.warn(format!(
-                "message {messages} dropped: more than {MAX_HELD} held"
-            ));
-        }
-        if first && !pending.is_empty() {
-            first = false;
-            if let Some(limit) = setup.wait_for_readers() {
-                if !first_output_matched(&dds, &pubs, setup) {
-                    hold = Some(Instant::now() + HOLD.min(limit / 2));
-                }
-            }
-        }
-        if let Some(until) = hold {
-            if first_output_matched(&dds, &pubs, setup) {
-                setup.log.info(format!(
-                    "reader on the output matched: {} held message(s) go on",
-                    pending.len()
-                ));
-            } else if Instant::now() < until {
-                continue;
-            }
-            hold = None;
+        trim_held(&mut pending, &mut messages, &mut stats, setup);
+        if hold.holds(pending.len(), &dds, &pubs, setup) {
+            continue;
         }
         while let Some((k, message)) = pending.pop_front() {
             messages += 1;

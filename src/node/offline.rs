@@ -188,8 +188,42 @@ pub fn run_processor<P: Processor>(
         let cloud = io::read_cloud(input)?;
         step(Ok(cloud), None, &mut sink)?;
     }
-    // The end of the input: what the worker still holds (a model under way).
-    match worker.finish(&mut out) {
+    let finished = worker.finish(&mut out);
+    let tally = Tally {
+        what: "frame",
+        inputs: frames,
+        dropped,
+        sent,
+    };
+    end_of_input(setup, finished, out, sink, last_log_time, tally, output)
+}
+
+/// What an offline run counted: inputs (called `what` in the log), dropped, written.
+struct Tally<'a> {
+    what: &'a str,
+    inputs: u64,
+    dropped: u64,
+    sent: usize,
+}
+
+/// The end of the input: what the worker still held (`finished`, with its output in
+/// `out`: a model under way) is written, the sink closed and the tally logged.
+fn end_of_input(
+    setup: &Setup,
+    finished: Result<(), String>,
+    mut out: Outbox,
+    mut sink: Sink<'_>,
+    last_log_time: Option<u64>,
+    tally: Tally<'_>,
+    output: &Path,
+) -> Result<()> {
+    let Tally {
+        what,
+        inputs,
+        dropped,
+        mut sent,
+    } = tally;
+    match finished {
         Ok(()) => sent += drain(&mut out, &mut sink, last_log_time)?,
         Err(e) => {
             out.drain();
@@ -198,7 +232,7 @@ pub fn run_processor<P: Processor>(
     }
     let files = sink.finish()?;
     setup.log.info(format!(
-        "{frames} input frame(s), {dropped} dropped, {sent} message(s) written to {}{}",
+        "{inputs} input {what}(s), {dropped} dropped, {sent} message(s) written to {}{}",
         output.display(),
         if files == 1 { " (one cloud)" } else { "" }
     ));
@@ -303,20 +337,14 @@ pub fn run_multi<P: MultiProcessor>(
         let cloud = io::read_cloud(input)?;
         step(0, Ok(Incoming::Cloud(cloud)), None, &mut sink)?;
     }
-    match worker.finish(&mut out) {
-        Ok(()) => sent += drain(&mut out, &mut sink, last_log_time)?,
-        Err(e) => {
-            out.drain();
-            setup.log.warn(format!("at the end of the input: {e}"));
-        }
-    }
-    let files = sink.finish()?;
-    setup.log.info(format!(
-        "{frames} input message(s), {dropped} dropped, {sent} message(s) written to {}{}",
-        output.display(),
-        if files == 1 { " (one cloud)" } else { "" }
-    ));
-    Ok(())
+    let finished = worker.finish(&mut out);
+    let tally = Tally {
+        what: "message",
+        inputs: frames,
+        dropped,
+        sent,
+    };
+    end_of_input(setup, finished, out, sink, last_log_time, tally, output)
 }
 
 /// The topic of the node's input in a bag: its resolved input topic, or the bag's only
