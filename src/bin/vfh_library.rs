@@ -8,11 +8,11 @@ use livestock_perception::camera::loft::dairy_cow_dims;
 use livestock_perception::camera::mesh_animal::MeshAnimal;
 use livestock_perception::camera::{Species, Trunk};
 use livestock_perception::classify::classifier::extent;
-use livestock_perception::classify::classifier::shape_features;
+use livestock_perception::classify::classifier::{sampled_signature, shape_features};
 use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
 use livestock_perception::classify::{
-    signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, VfhParams,
+    signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, Vfh, VfhParams,
 };
 use livestock_perception::cloud::Cloud;
 use livestock_perception::io::read_cloud;
@@ -41,7 +41,8 @@ usage:
   vfh_library signature CLOUD [--viewpoint x,y,z] [--normal-radius R]
   vfh_library confusion [--library LIB] [--scenes N] [--seed S] [--search linear|kdtree]
                         [--max-distance D] [--size-weight W] [--sample-points N]
-                        [--mesh FILE|none] [--mesh-scenes M]
+                        [--mesh FILE|none] [--mesh-scenes M] [--min-votes N]
+                        [--standing-bonus N]
   vfh_library dump -o FILE.tsv [--scenes N] [--mesh-scenes M] [--seed S] [--mesh FILE|none]
   vfh_library bench [--library LIB] [--queries N]
 
@@ -66,7 +67,8 @@ confusion runs the classifier on held-out simulated scenes (seeds from 90000 unl
           --seed; never used for the shipped library), N per species and trunk (default
           100) plus M (default N) cattle scenes with the mesh animal FILE (default
           tests/data/animals/dairy_cow.ply, from the repository root; never in the
-          library), and prints the confusion table (true class x decision), the frame
+          library; a seed the library's simulated entries were made from is refused),
+          and prints the confusion table (true class x decision), the frame
           rates (animal accepted with every other cluster rejected; and species right),
           the frames whose animal is hardly visible (not segmented, or under 300
           points) apart, each animal family, and the time per frame.
@@ -379,6 +381,15 @@ fn classifier(a: &Args) -> Result<Classifier> {
     if let Some(w) = a.flags.get("--size-weight") {
         params.size_weight = w.parse().context("--size-weight: not a number")?;
     }
+    if let Some(n) = a.flags.get("--min-votes") {
+        params.min_votes = n.parse().context("--min-votes: not a count")?;
+        if params.min_votes == 0 || params.min_votes > params.k {
+            bail!("--min-votes {n}: must be in 1..={}", params.k);
+        }
+    }
+    if let Some(n) = a.flags.get("--standing-bonus") {
+        params.standing_bonus = n.parse().context("--standing-bonus: not a count")?;
+    }
     Ok(Classifier::new(params)?)
 }
 
@@ -395,12 +406,19 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             "--mesh",
             "--mesh-scenes",
             "--sample-points",
+            "--min-votes",
+            "--standing-bonus",
         ],
         &[],
     )?;
     let c = classifier(&a)?;
     let scenes: u64 = a.number("--scenes", 100)?;
     let seed: u64 = a.number("--seed", HELD_OUT_SEED)?;
+    // Held out means no scene of the library: its simulated entries name their seeds.
+    let library_seeds = sim_seeds(c.library());
+    if library_seeds.contains(&seed) {
+        bail!("--seed {seed}: the library was built from scenes of this seed; held-out scenes need another");
+    }
     // true class -> decision -> count
     let mut table: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
     let (mut frames, mut frames_ok, mut species_ok, mut with_animal) =
@@ -514,9 +532,10 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         v
     };
     println!(
-        "held-out scenes: seed {seed}, {scenes} per species and trunk family, library {} ({} entries), max_distance {}",
+        "held-out scenes: seed {seed}, {scenes} per species and trunk family, library {} ({} entries, simulated from seed(s) {:?}: no overlap), max_distance {}",
         if c.params.library_file.is_empty() { "shipped" } else { &c.params.library_file },
         c.library().len(),
+        library_seeds,
         c.params.max_distance
     );
     print!("| true class |");
@@ -571,6 +590,16 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         println!("failed: {f}");
     }
     Ok(())
+}
+
+/// The scene seeds a library's simulated entries were made from (their `source`
+/// `sim:seed=S,...`).
+fn sim_seeds(lib: &Library) -> std::collections::BTreeSet<u64> {
+    lib.entries()
+        .iter()
+        .filter_map(|e| e.source.strip_prefix("sim:seed="))
+        .filter_map(|rest| rest.split(',').next()?.parse().ok())
+        .collect()
 }
 
 /// One scene of a run: species, animal family (a trunk family or `mesh`), index.
@@ -640,16 +669,26 @@ fn mesh_of(a: &Args) -> Result<Option<MeshAnimal>> {
 fn dump_cmd(args: &[String]) -> Result<()> {
     let a = parse(
         args,
-        &["-o", "--scenes", "--mesh-scenes", "--seed", "--mesh"],
+        &[
+            "-o",
+            "--scenes",
+            "--mesh-scenes",
+            "--seed",
+            "--mesh",
+            "--neighbours",
+            "--library",
+        ],
         &[],
     )?;
     let out = a.flags.get("-o").context("dump needs -o FILE")?;
+    let k_near: usize = a.number("--neighbours", 0)?;
+    let c = classifier(&a)?;
     let scenes: u64 = a.number("--scenes", 100)?;
     let mesh_scenes: u64 = a.number("--mesh-scenes", scenes)?;
     let seed: u64 = a.number("--seed", HELD_OUT_SEED)?;
     let mesh = mesh_of(&a)?;
     let mut text = String::from(
-        "frame\tspecies\tfamily\tindex\tlabel\tclass\tpurity\ttrue_species\tpoints\trange_m\tcamera_z\ttop_m\tbottom_m\tlength_m\twidth_m\tdiagonal_m\tsigma0\tsigma1\tsigma2\tnormal_z\tvfh\n",
+        "frame\tspecies\tfamily\tindex\tlabel\tclass\tpurity\ttrue_species\tpoints\trange_m\tcamera_z\ttop_m\tbottom_m\tlength_m\twidth_m\tdiagonal_m\tsigma0\tsigma1\tsigma2\tnormal_z\taccepted\tdecided_species\tranked_neighbours\texact_neighbours\tvfh\n",
     );
     for (f, s) in scene_specs(scenes, mesh_scenes, mesh.as_ref())
         .iter()
@@ -662,6 +701,7 @@ fn dump_cmd(args: &[String]) -> Result<()> {
             .field("label")
             .context("label field")?
             .to_u32_vec();
+        let decisions = c.classify(&frame.clusters, frame.viewpoint)?;
         for t in &frame.truth {
             let points: Vec<[f32; 3]> = frame
                 .clusters
@@ -675,6 +715,49 @@ fn dump_cmd(args: &[String]) -> Result<()> {
                 continue;
             }
             let g = shape_features(&points);
+            let dec = decisions.iter().find(|d| d.label == t.label);
+            let near_text = |sig: Option<Vfh>| -> String {
+                match sig {
+                    Some(sig) if k_near > 0 => c
+                        .library()
+                        .nearest(&sig, g.top_m, k_near, Search::Linear)
+                        .iter()
+                        .map(|n| {
+                            let e = &c.library().entries()[n.index];
+                            format!(
+                                "{}/{}/{:.1}/{:.2}",
+                                e.class,
+                                e.species.as_deref().unwrap_or("-"),
+                                n.distance,
+                                e.top_m
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                        .join(","),
+                    _ => "-".into(),
+                }
+            };
+            let enough = points.len() >= 30;
+            let cap = c.params.sample_points;
+            let ranked = if enough && cap > 0 && points.len() > cap {
+                sampled_signature(&points, cap, NORMAL_RADIUS_M, frame.viewpoint).ok()
+            } else if enough {
+                signature(&points, NORMAL_RADIUS_M, frame.viewpoint).ok()
+            } else {
+                None
+            };
+            let exact = if enough {
+                signature(&points, NORMAL_RADIUS_M, frame.viewpoint).ok()
+            } else {
+                None
+            };
+            let study = format!(
+                "{}\t{}\t{}\t{}",
+                dec.is_some_and(|d| d.accepted),
+                dec.and_then(|d| d.species.clone()).unwrap_or("-".into()),
+                near_text(ranked),
+                near_text(exact)
+            );
             let n = points.len() as f64;
             let (cx, cy) = points.iter().fold((0.0, 0.0), |(x, y), p| {
                 (x + f64::from(p[0]) / n, y + f64::from(p[1]) / n)
@@ -694,7 +777,7 @@ fn dump_cmd(args: &[String]) -> Result<()> {
                 "-".into()
             };
             text.push_str(&format!(
-                "{f}\t{}\t{}\t{}\t{}\t{}\t{:.3}\t{}\t{}\t{range:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.4}\t{:.4}\t{:.4}\t{:.3}\t{sig}\n",
+                "{f}\t{}\t{}\t{}\t{}\t{}\t{:.3}\t{}\t{}\t{range:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.3}\t{:.4}\t{:.4}\t{:.4}\t{:.3}\t{study}\t{sig}\n",
                 species_name(s.species),
                 s.family,
                 s.index,

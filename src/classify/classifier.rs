@@ -1,10 +1,11 @@
 //! Picking the animal among the segmenter's clusters: each cluster's VFH (normals
 //! estimated as the library's were) and height are matched against the library; a
-//! cluster whose nearest entry is an animal within `max_distance` is a candidate, and the
-//! candidate nearest the camera (horizontally: another animal behind it is partly hidden)
-//! is the animal, of the species most common among the animal entries of its `k` nearest
-//! within `max_distance`. Everything else is rejected, and a
-//! cluster taller than `max_top_m` or longer than `max_length_m` without a signature.
+//! cluster with at least `min_votes` animal entries among its `k` nearest within
+//! `max_distance` is a candidate, and the candidate with the most such votes (plus
+//! `standing_bonus` when it reaches down to the ground: the animal stands on it, while a
+//! second animal behind it has its legs hidden) is the animal, of the species most
+//! common among those votes. Everything else is rejected, and a cluster that fails the
+//! cheap shape test ([`Classifier::plausible`]) without a signature.
 
 use super::library::{Library, LibraryError, Neighbour, Search};
 use super::vfh::{vfh, Vfh, VfhError, VfhParams};
@@ -19,10 +20,6 @@ use crate::spatial::PointTree;
 use std::path::Path;
 use thiserror::Error;
 
-/// Library classes of clusters that look like an animal: the animal, a piece split off
-/// one, a partly hidden one. A cluster whose nearest entry is one of them is a candidate.
-pub const ANIMAL_LIKE: [&str; 3] = [super::library::ANIMAL, "animal_part", "occluded_animal"];
-
 /// The library shipped in the repository (`models/vfh_library.txt`), compiled in: what
 /// `library_file: ""` means. Rebuilt by `vfh_library build --sim` (see the README).
 pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
@@ -34,6 +31,9 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | `library_file` | `""` (the shipped library) | the model library |
 /// | `max_distance` | 250 | largest distance (L1 of the VFHs plus the weighted height difference) to an animal entry that still accepts; a VFH's mass is about 400 |
 /// | `k` | 9 | neighbours that vote: the animal entries among them rank the candidates and give the confidence |
+/// | `min_votes` | 3 | animal entries among the `k` (within `max_distance`) that make a cluster a candidate |
+/// | `standing_m` | 0.15 | a cluster whose lowest point is below this height (m) stands on the ground |
+/// | `standing_bonus` | 3 | votes added to a standing candidate's when the candidates are ranked |
 /// | `min_points` | 30 | a smaller cluster is rejected without a signature |
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
 /// | `max_length_m` | 4.0 | a cluster whose horizontal extent (bounding-box diagonal) is longer is rejected without a signature |
@@ -51,6 +51,12 @@ pub struct ClassifierParams {
     pub max_distance: f64,
     /// Neighbours for the confidence.
     pub k: usize,
+    /// Animal votes among the `k` that make a candidate.
+    pub min_votes: usize,
+    /// Lowest point below which a cluster stands on the ground, metres.
+    pub standing_m: f64,
+    /// Votes added to a standing candidate's for the ranking.
+    pub standing_bonus: usize,
     /// Smallest cluster considered.
     pub min_points: usize,
     /// Highest cluster top considered, metres.
@@ -77,6 +83,9 @@ impl Default for ClassifierParams {
             library_file: String::new(),
             max_distance: 250.0,
             k: 9,
+            min_votes: 3,
+            standing_m: 0.15,
+            standing_bonus: 3,
             min_points: 30,
             max_top_m: 2.5,
             max_length_m: 4.0,
@@ -136,10 +145,17 @@ impl ClassifierParams {
         if !(size_weight.is_finite() && size_weight >= 0.0) {
             return Err(invalid("size_weight", "must be >= 0", size_weight));
         }
+        let min_votes = p.usize("min_votes")?;
+        if min_votes == 0 || min_votes > k {
+            return Err(invalid("min_votes", "must be in 1..=k", min_votes));
+        }
         Ok(ClassifierParams {
             library_file: p.string("library_file")?.to_string(),
             max_distance,
             k,
+            min_votes,
+            standing_m: p.f64("standing_m")?,
+            standing_bonus: p.usize("standing_bonus")?,
             min_points: p.usize("min_points")?.max(2),
             max_top_m: positive("max_top_m")?,
             max_length_m: positive("max_length_m")?,
@@ -160,6 +176,9 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("library_file", ParamValue::String(d.library_file.clone()), "VFH model library file (vfh_library build); empty: the library shipped with the package"),
         ParamSpec::new("max_distance", ParamValue::Double(d.max_distance), "largest L1 distance between a cluster's VFH and an animal entry that accepts it (a VFH's mass is about 400)"),
         ParamSpec::new("k", ParamValue::Integer(d.k as i64), "nearest library entries that vote for the confidence"),
+        ParamSpec::new("min_votes", ParamValue::Integer(d.min_votes as i64), "animal entries among the k nearest (within max_distance) that make a cluster a candidate (1..=k)"),
+        ParamSpec::new("standing_m", ParamValue::Double(d.standing_m), "a cluster whose lowest point is below this height (m) stands on the ground"),
+        ParamSpec::new("standing_bonus", ParamValue::Integer(d.standing_bonus as i64), "votes added to a standing candidate's when the candidates are ranked (a second animal behind the first has its legs hidden)"),
         ParamSpec::new("min_points", ParamValue::Integer(d.min_points as i64), "clusters with fewer points are rejected without a signature"),
         ParamSpec::new("max_top_m", ParamValue::Double(d.max_top_m), "clusters reaching higher above the ground (m) are rejected without a signature"),
         ParamSpec::new("max_length_m", ParamValue::Double(d.max_length_m), "clusters longer than this horizontally (m) are rejected without a signature"),
@@ -174,7 +193,10 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 9] = [
+pub const RANGES: [(&str, ParamRange); 12] = [
+    ("min_votes", int_range(1, 100)),
+    ("standing_m", double_range(-10.0, 10.0)),
+    ("standing_bonus", int_range(0, 100)),
     ("sample_points", int_range(0, 1_000_000)),
     ("min_top_m", double_range(0.0, 100.0)),
     ("min_thickness", double_range(0.0, 1.0)),
@@ -234,10 +256,12 @@ pub struct Decision {
     pub confidence: f64,
     /// Animal entries among the `k` nearest within `max_distance`.
     pub animal_votes: usize,
-    /// True when the nearest entry is an animal, a piece of one or a partly hidden one
-    /// (within `max_distance`) and at least one neighbour is an animal: the cluster may
-    /// be the animal.
+    /// True when at least `min_votes` of the `k` nearest within `max_distance` are
+    /// animal entries: the cluster may be the animal.
     pub candidate: bool,
+    /// True when the cluster reaches down to the ground (lowest point under
+    /// `standing_m`).
+    pub standing: bool,
     /// Horizontal distance from the viewpoint to the cluster's centroid, metres.
     pub range_m: f64,
     /// True for the one accepted cluster of the frame.
@@ -331,9 +355,9 @@ impl Classifier {
             .filter(|n| entries[n.index].is_animal())
             .count();
         // The species: the most common among the animal entries within reach (ties: the
-        // nearer's).
+        // nearer's); without any, the nearest entry's.
         let mut species = first.species.clone();
-        if first.is_animal() {
+        {
             let mut votes: Vec<(String, usize)> = Vec::new();
             for n in &within {
                 let e = &entries[n.index];
@@ -348,9 +372,7 @@ impl Classifier {
                 species = Some(s.clone());
             }
         }
-        let candidate = ANIMAL_LIKE.contains(&first.class.as_str())
-            && f64::from(near[0].distance) <= self.params.max_distance
-            && animal_votes > 0;
+        let candidate = animal_votes >= self.params.min_votes.max(1);
         let decision = Decision {
             label: 0,
             points: 0,
@@ -364,6 +386,7 @@ impl Classifier {
             },
             animal_votes,
             candidate,
+            standing: false,
             range_m: f64::NAN,
             accepted: false,
         };
@@ -417,24 +440,34 @@ impl Classifier {
                 confidence: 0.0,
                 animal_votes: 0,
                 candidate: false,
+                standing: false,
                 range_m: f64::NAN,
                 accepted: false,
             });
             d.label = label;
+            d.standing = f64::from(shape.bottom_m) < self.params.standing_m;
             d.points = points.len();
             d.range_m = horizontal_range(&points, viewpoint);
             decisions.push(d);
             clouds.push((points, top_m, sampled));
         }
-        // The candidate with the most animal entries among its neighbours; ties: the
-        // larger cluster, then the nearer.
+        // The candidate with the most animal entries among its neighbours, a standing
+        // one's counted with the bonus; ties: the larger cluster, then the nearer.
+        let score = |d: &Decision| {
+            d.animal_votes
+                + if d.standing {
+                    self.params.standing_bonus
+                } else {
+                    0
+                }
+        };
         let best = decisions
             .iter()
             .enumerate()
             .filter(|(_, d)| d.candidate)
             .max_by(|a, b| {
-                a.1.animal_votes
-                    .cmp(&b.1.animal_votes)
+                score(a.1)
+                    .cmp(&score(b.1))
                     .then(a.1.points.cmp(&b.1.points))
                     .then(b.1.range_m.total_cmp(&a.1.range_m))
             })
@@ -447,9 +480,9 @@ impl Classifier {
                 let sig = self.signature(points, viewpoint)?;
                 let exact = self.judge(&sig, *top_m).1;
                 let d = &mut decisions[i];
-                // When the exact signature's neighbours name no species (its nearest is
-                // not an animal), the sample's stands.
-                if exact.species.is_some() {
+                // When the exact signature has no animal entry within reach, the
+                // sample's species stands.
+                if exact.animal_votes > 0 {
                     d.class = exact.class;
                     d.species = exact.species;
                     d.distance = exact.distance;
