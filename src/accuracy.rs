@@ -1,6 +1,7 @@
 //! Accuracy of the whole chain against the simulator's exact truth: animals of many
 //! builds, sizes, postures and noise seeds are generated, rendered by the simulated ToF
-//! camera(s), run through the real stages (filter -> segmenter -> measurer, in process)
+//! camera(s), run through the real stages (filter -> segmenter -> classifier -> measurer,
+//! in process; the classifier picks the animal's cluster, [`crate::classify::pick`])
 //! and compared, dimension by dimension, with the truth ray-cast on their surface
 //! ([`crate::camera::truth`]). The `accuracy` binary prints the table; the tests in
 //! `tests/measure_accuracy.rs` hold each dimension to its error budget on fixed seeds.
@@ -45,6 +46,7 @@ use crate::camera::shapes::Vec3;
 use crate::camera::sim::{SimConfig, Simulator};
 use crate::camera::truth;
 use crate::camera::truth::Truth;
+use crate::classify::pick::Pick;
 use crate::cloud::Cloud;
 use crate::filter::{Chain, CropParams, RangeCorrection, Stage, StatisticalParams, VoxelParams};
 use crate::measure::{measure, MeasureParams, Measurement};
@@ -195,6 +197,26 @@ pub struct Outcome {
     pub animal: Vec<[f32; 3]>,
     /// Time of the measurement step alone, milliseconds.
     pub measure_ms: f64,
+    /// Frames in which the classifier accepted no cluster (the animal was missed):
+    /// `frame` mode 0 or 1 (1: not measured), `sequence` those left out of the model.
+    pub missed_frames: usize,
+}
+
+/// The measurement error of a frame whose animal the classifier missed.
+pub const MISSED: &str = "the classifier accepted no cluster: the animal was missed";
+
+/// The animal's cluster of one frame's segmenter output (ground frame), as `pick` says;
+/// the camera is at the ground frame's `(0, 0, height)`.
+fn pick_cluster(
+    clusters: &Cloud,
+    seg: &crate::segment::Segmentation,
+    pick: Pick,
+) -> Result<crate::classify::pick::Picked, String> {
+    let eye = seg.ground_from_camera * nalgebra::Point3::origin();
+    let viewpoint = [eye.x as f32, eye.y as f32, eye.z as f32];
+    let classifier = crate::classify::pick::default_classifier()?;
+    crate::classify::pick::pick_animal(clusters, viewpoint, pick, classifier)
+        .map_err(|e| e.to_string())
 }
 
 fn to_barn(cloud: &Cloud, pose: &Pose) -> Vec<[f32; 3]> {
@@ -221,6 +243,9 @@ pub struct RangeSetup {
     pub range_scale: Option<f64>,
     /// A fitted correction, applied first in each camera's chain.
     pub correction: Option<RangeCorrection>,
+    /// How `frame` and `sequence` pick the animal's cluster among the segmenter's (the
+    /// classifier by default; `rig` merges known poses and takes the largest).
+    pub pick: Pick,
 }
 
 /// Fits the range correction of a camera with `range_scale`, as `calibrate` does: two
@@ -309,21 +334,14 @@ pub fn run_with(
         }
     };
     let seg = segment(&input, &seg_params).map_err(|e| e.to_string())?;
+    let mut missed_frames = 0;
     let animal: Vec<[f32; 3]> = match mode {
         // The segmenter's own ground frame (from the camera).
         Mode::Frame | Mode::Sequence => {
             let clusters = clusters_cloud(&input, &seg, "ground").map_err(|e| e.to_string())?;
-            let labels = clusters
-                .field("label")
-                .map(|f| f.to_u32_vec())
-                .ok_or("no label field")?;
-            clusters
-                .points()
-                .iter()
-                .zip(&labels)
-                .filter(|(_, l)| **l == 0)
-                .map(|(p, _)| *p)
-                .collect()
+            let picked = pick_cluster(&clusters, &seg, range.pick)?;
+            missed_frames += usize::from(picked.missed());
+            picked.points
         }
         // The poses are known: the barn frame is the ground frame.
         Mode::Rig => seg
@@ -335,7 +353,11 @@ pub fn run_with(
             .collect(),
     };
     let t0 = Instant::now();
-    let measured = measure(&animal, case.species, params).map_err(|e| e.to_string());
+    let measured = if missed_frames > 0 {
+        Err(MISSED.to_string())
+    } else {
+        measure(&animal, case.species, params).map_err(|e| e.to_string())
+    };
     let measure_ms = t0.elapsed().as_secs_f64() * 1e3;
     Ok(Outcome {
         case: case.clone(),
@@ -343,6 +365,7 @@ pub fn run_with(
         measured,
         animal,
         measure_ms,
+        missed_frames,
     })
 }
 
@@ -515,6 +538,7 @@ pub fn run_sequence(
         seg_pose * nalgebra::Point3::new(c.x, c.y, c.z)
     };
     let mut model_ground = None;
+    let mut missed_frames = 0;
     for i in 0..walk.frames {
         let placement = walk.placement(&case.placement, i);
         let feet = walk.gait.feet(walk.distance(i));
@@ -554,17 +578,18 @@ pub fn run_sequence(
         let filtered = stages.apply(&raw).map_err(|e| e.to_string())?;
         let seg = segment(&filtered, &SegmentParams::default()).map_err(|e| e.to_string())?;
         let clusters = clusters_cloud(&filtered, &seg, "ground").map_err(|e| e.to_string())?;
-        let labels = clusters
-            .field("label")
-            .map(|f| f.to_u32_vec())
-            .ok_or("no label field")?;
-        let animal: Vec<[f32; 3]> = clusters
-            .points()
-            .iter()
-            .zip(&labels)
-            .filter(|(_, l)| **l == 0)
-            .map(|(p, _)| *p)
-            .collect();
+        let picked = pick_cluster(&clusters, &seg, range.pick)?;
+        // A frame whose animal the classifier missed is left out; the first frame
+        // fixes the model's frame and place, so it falls back to the largest cluster.
+        let animal = if !picked.missed() {
+            picked.points
+        } else {
+            missed_frames += 1;
+            if i > 0 {
+                continue;
+            }
+            pick_cluster(&clusters, &seg, Pick::Largest)?.points
+        };
         // The trunk's centre at this frame, and the same body point at the first frame.
         // (The body frame's origin is on the floor under the trunk's centre.)
         let centre_at = |p: &Placement| Vec3::new(p.x, p.y, case.dims.torso_center_height());
@@ -637,6 +662,7 @@ pub fn run_sequence(
             measured,
             animal: model.points.clone(),
             measure_ms,
+            missed_frames,
         },
         surface: surface_stats,
         first_view: first_view.ok_or("the first view is empty")?,

@@ -51,6 +51,7 @@
 //! clouds in random frames (z down among them) against the simulator's floor; the
 //! errors. `scan_bench` times the chain on a 340k-point text scan.
 
+use crate::classify::pick::{default_classifier, pick_among, Pick};
 use crate::cloud::Cloud;
 use crate::filter::{statistical_outlier, voxel_grid, FilterError, StatisticalParams, VoxelParams};
 use crate::geometry::quantile;
@@ -100,6 +101,9 @@ pub enum ScanError {
     /// The measurer could not measure the animal.
     #[error("measuring the animal: {0}")]
     Measure(#[from] MeasureError),
+    /// The classifier could not decide among the clusters.
+    #[error("classifying the clusters: {0}")]
+    Classify(String),
 }
 
 /// A rigid transform `p' = rotation * p + translation`.
@@ -357,6 +361,8 @@ impl GroundSource {
 /// | `min_legs` | 3 | fewer legs: no hooves ground |
 /// | `hooves_confidence` | 0.8 | confidence factor of a hooves ground |
 /// | `measure` | [`MeasureParams::default`] | the measurer (`measure.*`, `weight.*`) |
+/// | `pick` | classifier | `animal.pick`: with several thick clusters on the ground, the animal is the one the VFH classifier accepts (`classifier`; the largest when it accepts none) or the largest (`largest`) |
+/// | `viewpoint` | `None` (the world origin) | the sensor's position in the world frame, for the classifier's signatures ([`scan_files`]: the mean of the files' pose origins) |
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScanParams {
     pub voxel: VoxelParams,
@@ -372,6 +378,8 @@ pub struct ScanParams {
     pub min_legs: usize,
     pub hooves_confidence: f64,
     pub measure: MeasureParams,
+    pub pick: Pick,
+    pub viewpoint: Option<[f64; 3]>,
 }
 
 impl Default for ScanParams {
@@ -400,6 +408,8 @@ impl Default for ScanParams {
             min_legs: 3,
             hooves_confidence: 0.8,
             measure: MeasureParams::default(),
+            pick: Pick::Classifier,
+            viewpoint: None,
         }
     }
 }
@@ -484,6 +494,14 @@ impl ScanParams {
             min_legs,
             hooves_confidence: fraction("hooves.confidence")?,
             measure: MeasureParams::from_params(p)?,
+            pick: p.string("animal.pick")?.parse::<Pick>().map_err(|e| {
+                invalid(
+                    "animal.pick",
+                    &e,
+                    p.string("animal.pick").unwrap_or_default(),
+                )
+            })?,
+            viewpoint: None,
         })
     }
 }
@@ -565,6 +583,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "animal.min_thickness",
             d.min_thickness,
             "a cluster whose smallest principal standard deviation is below this fraction of its largest is flat or thin (a wall, a bar), not an animal, in (0, 1]",
+        ),
+        ParamSpec::new(
+            "animal.pick",
+            ParamValue::String("classifier".into()),
+            "with several thick clusters on the ground: classifier (the one the VFH classifier accepts; the largest when it accepts none) or largest",
         ),
         dbl(
             "hooves.slab",
@@ -744,7 +767,18 @@ pub fn scan_files(
             files: inputs.len(),
         });
     }
-    scan_points(&points, inputs.len() as u32, species, hint, params)
+    let mut params = params.clone();
+    if params.viewpoint.is_none() {
+        // The sensors: each file's pose origin (the world origin without a pose).
+        let mut sum = Vector3::zeros();
+        for input in inputs {
+            if let Some(p) = &input.pose {
+                sum += read_pose(p)?.translation;
+            }
+        }
+        params.viewpoint = Some((sum / inputs.len().max(1) as f64).into());
+    }
+    scan_points(&points, inputs.len() as u32, species, hint, &params)
 }
 
 /// Finds the ground under the animal in `points_world` and measures it.
@@ -1089,6 +1123,13 @@ pub fn find_ground(
     if animal.is_empty() {
         return Err(ScanError::NoAnimal("no point above the ground".into()));
     }
+    let animal = match params.pick {
+        Pick::Largest => animal,
+        Pick::Classifier => {
+            let eye = canon_from_world.apply(&Vector3::from(params.viewpoint.unwrap_or([0.0; 3])));
+            classified_animal(&pts, animal, plane_c, &eye, params, &mut notes)?
+        }
+    };
     let ground_from_canon = ground_frame(&pts, &animal, plane_c);
     let world_from_ground = world_from_canon.compose(&ground_from_canon.inverse());
     let animal_g = animal
@@ -1104,6 +1145,70 @@ pub fn find_ground(
         legs,
         notes,
     })
+}
+
+/// The animal among the thick clusters standing above the ground `plane` (canonical
+/// frame, unit normal up): with one, `animal` as found; with several, the one the
+/// classifier accepts (seen from `eye`, canonical frame), or `animal` when it accepts
+/// none.
+fn classified_animal(
+    pts: &[[f32; 3]],
+    animal: Vec<usize>,
+    plane: [f64; 4],
+    eye: &Vector3<f64>,
+    params: &ScanParams,
+    notes: &mut Vec<String>,
+) -> Result<Vec<usize>, ScanError> {
+    let n = Vector3::new(plane[0], plane[1], plane[2]);
+    let t = params.plane.distance_threshold_m;
+    let above: Vec<usize> = (0..pts.len())
+        .filter(|&i| n.dot(&to_f64(&pts[i])) + plane[3] > t)
+        .collect();
+    let sub: Vec<[f32; 3]> = above.iter().map(|&i| pts[i]).collect();
+    let thick: Vec<Vec<usize>> = euclidean_clusters(&sub, &params.cluster)?
+        .clusters
+        .into_iter()
+        .map(|c| c.into_iter().map(|i| above[i]).collect::<Vec<usize>>())
+        .filter(|c| is_thick(pts, c, params.min_thickness))
+        .collect();
+    if thick.len() < 2 {
+        return Ok(animal);
+    }
+    let ground = ground_frame(pts, &animal, plane);
+    let clouds: Vec<Vec<[f32; 3]>> = thick
+        .iter()
+        .map(|c| {
+            c.iter()
+                .map(|&i| to_f32(&ground.apply(&to_f64(&pts[i]))))
+                .collect()
+        })
+        .collect();
+    let classifier = default_classifier().map_err(ScanError::Classify)?;
+    let picked = pick_among(&clouds, to_f32(&ground.apply(eye)), classifier)
+        .map_err(|e| ScanError::Classify(e.to_string()))?;
+    let Some((k, decision)) = picked else {
+        notes.push(format!(
+            "the classifier accepted none of the {} thick clusters on the ground: the largest is measured",
+            thick.len()
+        ));
+        return Ok(animal);
+    };
+    let mine: std::collections::HashSet<usize> = animal.iter().copied().collect();
+    let shared = thick[k].iter().filter(|i| mine.contains(i)).count();
+    notes.push(format!(
+        "animal: cluster {} of {} thick clusters on the ground ({} points), accepted by the classifier ({}, confidence {:.2})",
+        k + 1,
+        thick.len(),
+        thick[k].len(),
+        decision.species.as_deref().unwrap_or("-"),
+        decision.confidence
+    ));
+    // The cluster found with the ground keeps its points down to the ground.
+    if 2 * shared > thick[k].len() {
+        Ok(animal)
+    } else {
+        Ok(thick[k].clone())
+    }
 }
 
 /// The largest cluster of `idx` that is neither flat nor thin.

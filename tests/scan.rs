@@ -674,3 +674,100 @@ fn command_line_errors_name_the_problem() -> Result<()> {
     assert!(ok && out.contains("hooves.min_legs") && out.contains("`null` in JSON"));
     Ok(())
 }
+
+/// One camera frame of a sheep with a square bale nearer the camera, larger than the
+/// sheep: written as a PCD + pose file (barn frame as world) with the barn-frame scene.
+fn sheep_behind_a_bale(dir: &Path) -> Result<(ScanInput, livestock_perception::camera::Scene)> {
+    use livestock_perception::accuracy::case_of;
+    use livestock_perception::camera::barn::add_styled_animal;
+    use livestock_perception::camera::{
+        CameraModel, Pose, Renderer, Scene, SensorModel, Shape, Species as Sp, Trunk, Vec3,
+    };
+    let case = case_of(Sp::Sheep, Trunk::Loft, 97_300, 0);
+    let mut scene = Scene::new();
+    scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
+    add_styled_animal(
+        &mut scene,
+        Sp::Sheep,
+        &case.dims,
+        &case.style,
+        &case.placement,
+    );
+    scene.add(
+        Shape::aabb(Vec3::new(1.0, -1.7, 0.0), Vec3::new(2.2, -1.0, 1.0)),
+        Label::Bale,
+    );
+    let pose = Pose::from_yaw_pitch_roll(Vec3::new(0.5, -3.0, 1.2), 90.0, 10.0, 0.0);
+    let cloud = Renderer::new(CameraModel::o3d303())
+        .render(&scene, &pose, &SensorModel::default(), 7)
+        .into_cloud()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let path = dir.join("sheep_bale.pcd");
+    let pose_path = dir.join("sheep_bale.pose");
+    write_cloud(&path, &cloud)?;
+    std::fs::write(
+        &pose_path,
+        pose_text(&Rigid {
+            rotation: pose.rotation,
+            translation: pose.position,
+        }),
+    )?;
+    Ok((
+        ScanInput {
+            cloud: path,
+            pose: Some(pose_path),
+        },
+        scene,
+    ))
+}
+
+#[test]
+fn with_a_larger_object_beside_it_the_classifier_picks_the_animal() -> Result<()> {
+    let dir = tmp()?;
+    let (input, scene) = sheep_behind_a_bale(dir.path())?;
+    let animal_share = |r: &ScanResult| -> f64 {
+        let g = &r.grounded;
+        let on_animal = g
+            .animal
+            .iter()
+            .filter(|p| {
+                let w = g.world_from_ground.apply(&Vector3::new(
+                    f64::from(p[0]),
+                    f64::from(p[1]),
+                    f64::from(p[2]),
+                ));
+                scene
+                    .distance(&w)
+                    .is_some_and(|(_, i)| scene.objects()[i].label.is_animal())
+            })
+            .count();
+        on_animal as f64 / g.animal.len().max(1) as f64
+    };
+    let inputs = std::slice::from_ref(&input);
+    let mut params = ScanParams::default();
+    // Bypassing the classifier, the largest thick cluster is the bale.
+    params.pick = livestock_perception::classify::pick::Pick::Largest;
+    let largest = scan_files(inputs, Species::Sheep, GroundHint::None, &params)?;
+    assert!(
+        animal_share(&largest) < 0.5,
+        "the largest cluster is the bale: {:.2} of its points on the sheep",
+        animal_share(&largest)
+    );
+    params.pick = livestock_perception::classify::pick::Pick::Classifier;
+    let r = scan_files(inputs, Species::Sheep, GroundHint::None, &params)?;
+    assert!(
+        animal_share(&r) > 0.95,
+        "the classifier's pick is the sheep: {:.2} of its points on it; notes {:?}",
+        animal_share(&r),
+        r.grounded.notes
+    );
+    assert!(
+        r.grounded
+            .notes
+            .iter()
+            .any(|n| n.contains("accepted by the classifier")),
+        "{:?}",
+        r.grounded.notes
+    );
+    Ok(())
+}

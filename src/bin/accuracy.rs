@@ -3,15 +3,18 @@
 //! `accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ]] [--verbose]
 //! [--ros-args -p measure.x:=v ...]` generates N cattle and M sheep (builds, sizes,
 //! postures and noise drawn from S), runs the real chain on each (simulated ToF frames
-//! -> filter -> segmenter -> measurer, in process; see `livestock_perception::accuracy`)
+//! -> filter -> segmenter -> classifier -> measurer, in process; see `livestock_perception::accuracy`)
 //! and prints, per dimension, the mean and maximum relative error against the truth, the
 //! bias, how many animals it was not measured on, and the measurement time per animal.
+//! The animal's cluster is the one the classifier accepts (`--pick largest`: the
+//! largest, without the classifier); the frames where it accepted none are counted.
 //! `--mode sequence` (the animal walks past one side camera, `--frames N` views
 //! stitched by ICP) adds the stitched model's RMS and 95th-percentile distance to the
 //! true surface.
 
 use livestock_perception::accuracy::{self, stats, Mode, Outcome, RangeSetup};
 use livestock_perception::camera::barn::Trunk;
+use livestock_perception::classify::pick::Pick;
 use livestock_perception::measure::{param_specs, MeasureParams};
 use livestock_perception::node::args;
 use livestock_perception::params::Params;
@@ -32,7 +35,7 @@ struct Options {
     rate_hz: f64,
 }
 
-const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
+const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--pick classifier|largest] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it\n  --pick P         frame, sequence: the animal's cluster is the one the classifier accepts (classifier, default) or the largest (largest: no classifier); rig: always the largest";
 
 fn options() -> Result<Options, String> {
     let cl = args::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
@@ -87,6 +90,7 @@ fn options() -> Result<Options, String> {
                 o.range.range_scale = Some(f);
             }
             "--calibrate" => o.calibrate = true,
+            "--pick" => o.range.pick = value("classifier or largest")?.parse()?,
             "--trunk" => {
                 o.trunk = match value("ellipsoids or loft")?.as_str() {
                     "ellipsoids" => Trunk::Ellipsoids,
@@ -261,6 +265,26 @@ fn main() -> ExitCode {
     let mut ms: Vec<f64> = outcomes.iter().map(|x| x.measure_ms).collect();
     ms.sort_by(f64::total_cmp);
     let failed = outcomes.iter().filter(|x| x.measured.is_err()).count();
+    if o.mode != Mode::Rig {
+        let missed: usize = outcomes.iter().map(|x| x.missed_frames).sum();
+        let frames = match o.mode {
+            Mode::Sequence => o.frames * outcomes.len(),
+            _ => outcomes.len(),
+        };
+        println!(
+            "\nanimal's cluster picked by {}: missed in {missed} of {frames} frames ({:.1} %){}",
+            match o.range.pick {
+                Pick::Classifier => "the classifier",
+                Pick::Largest => "size (the largest cluster, no classifier)",
+            },
+            100.0 * missed as f64 / frames.max(1) as f64,
+            if o.mode == Mode::Sequence {
+                " (left out of the model; a missed first view falls back to the largest cluster)"
+            } else {
+                " (a missed animal is not measured)"
+            }
+        );
+    }
     println!(
         "\nmeasurement step: median {:.2} ms, max {:.2} ms per animal; {} of {} animals not measured at all",
         ms[ms.len() / 2],
