@@ -744,9 +744,11 @@ fn with_a_larger_object_beside_it_the_classifier_picks_the_animal() -> Result<()
         on_animal as f64 / g.animal.len().max(1) as f64
     };
     let inputs = std::slice::from_ref(&input);
-    let mut params = ScanParams::default();
     // Bypassing the classifier, the largest thick cluster is the bale.
-    params.pick = livestock_perception::classify::pick::Pick::Largest;
+    let mut params = ScanParams {
+        pick: livestock_perception::classify::pick::Pick::Largest,
+        ..ScanParams::default()
+    };
     let largest = scan_files(inputs, Species::Sheep, GroundHint::None, &params)?;
     assert!(
         animal_share(&largest) < 0.5,

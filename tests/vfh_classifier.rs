@@ -177,6 +177,9 @@ fn bad_parameters_exit_non_zero_naming_them() {
         ("search", "fast"),
         ("library_file", "/nonexistent/lib.txt"),
         ("size_weight", "-1.0"),
+        ("min_votes", "0"),
+        ("min_votes", "10"),
+        ("standing_bonus", "-1"),
     ] {
         let out = run(
             NODE,

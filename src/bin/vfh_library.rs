@@ -44,6 +44,7 @@ usage:
                         [--mesh FILE|none] [--mesh-scenes M] [--min-votes N]
                         [--standing-bonus N]
   vfh_library dump -o FILE.tsv [--scenes N] [--mesh-scenes M] [--seed S] [--mesh FILE|none]
+                   [--neighbours K] [--library LIB]
   vfh_library bench [--library LIB] [--queries N]
 
 build     makes a library file (format: livestock_perception/vfh_library version 1, see
@@ -73,7 +74,10 @@ confusion runs the classifier on held-out simulated scenes (seeds from 90000 unl
           the frames whose animal is hardly visible (not segmented, or under 300
           points) apart, each animal family, and the time per frame.
 dump      writes every cluster of such scenes as a TSV line: scene, truth (class, purity,
-          species), points, range, camera height, shape features, VFH (for study).
+          species), points, range, camera height, shape features, the classifier's
+          verdict, the K nearest library entries (class/species/distance/top) of the
+          ranking signature and of the exact one (K = 0, the default: none), VFH (for
+          study).
 bench     times the exact nearest-neighbour search of a library: linear scan against the
           kiddo k-d tree, on the library's own signatures as queries.
 ";
