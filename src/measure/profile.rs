@@ -32,8 +32,9 @@ pub fn kth_largest(values: impl Iterator<Item = f64>, k: usize) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(|a, b| b.total_cmp(a));
-    v[(k.max(1) - 1).min(v.len() - 1)]
+    // A selection, not a sort: the same value (the order is total), in linear time.
+    let i = (k.max(1) - 1).min(v.len() - 1);
+    *v.select_nth_unstable_by(i, |a, b| b.total_cmp(a)).1
 }
 
 /// The `k`-th smallest of `values` (see [`kth_largest`]).
@@ -48,12 +49,19 @@ pub fn kth_largest_by(
     key: impl Fn(&Sz) -> f64,
     k: usize,
 ) -> Option<usize> {
-    let mut idx: Vec<usize> = (0..points.len()).filter(|&i| keep(&points[i])).collect();
+    let mut idx: Vec<(f64, usize)> = (0..points.len())
+        .filter(|&i| keep(&points[i]))
+        .map(|i| (key(&points[i]), i))
+        .collect();
     if idx.is_empty() {
         return None;
     }
-    idx.sort_by(|&a, &b| key(&points[b]).total_cmp(&key(&points[a])));
-    Some(idx[(k.max(1) - 1).min(idx.len() - 1)])
+    // Ties go to the earlier point (as a stable sort would order them), so the
+    // selection picks the same point as sorting.
+    let n = (k.max(1) - 1).min(idx.len() - 1);
+    let (_, nth, _) =
+        idx.select_nth_unstable_by(n, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    Some(nth.1)
 }
 
 /// One run of leg points along the body axis.
