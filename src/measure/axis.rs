@@ -24,14 +24,13 @@ pub struct Principal {
     pub width_m: f64,
 }
 
-/// The `q` quantile (0..1) of `v` (sorted in place), by nearest rank.
+/// The `q` quantile (0..1) of `v` (reordered in place), by nearest rank.
 pub fn quantile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(f64::total_cmp);
     let i = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
-    v[i]
+    *v.select_nth_unstable_by(i, f64::total_cmp).1
 }
 
 /// The principal frame of `xy`; an error when it is not elongated (length at most
