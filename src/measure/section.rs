@@ -95,7 +95,8 @@ pub const HARMONICS: usize = 6;
 /// all round; the fit averages the noise out and bridges short unseen arcs (the
 /// underside between two side cameras) smoothly.
 pub fn smooth_perimeter(points: &[[f64; 2]]) -> Option<(f64, Vec<[f64; 2]>)> {
-    use nalgebra::{DMatrix, DVector};
+    use nalgebra::{SMatrix, SVector};
+    const M: usize = 2 * HARMONICS + 1;
     if points.len() < 2 * HARMONICS + 4 {
         return None;
     }
@@ -107,44 +108,48 @@ pub fn smooth_perimeter(points: &[[f64; 2]]) -> Option<(f64, Vec<[f64; 2]>)> {
         }
     }
     let c = [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5];
-    let m = 2 * HARMONICS + 1;
-    let basis = |a: f64| -> Vec<f64> {
-        let mut row = Vec::with_capacity(m);
-        row.push(1.0);
+    let basis = |a: f64| -> SVector<f64, M> {
+        let mut row = SVector::<f64, M>::zeros();
+        row[0] = 1.0;
         for k in 1..=HARMONICS {
             let (s, co) = (k as f64 * a).sin_cos();
-            row.push(co);
-            row.push(s);
+            row[2 * k - 1] = co;
+            row[2 * k] = s;
         }
         row
     };
-    let polar: Vec<(f64, f64)> = points
+    // Each point's basis row and radius, computed once for every round.
+    let rows: Vec<(SVector<f64, M>, f64)> = points
         .iter()
         .map(|p| {
             let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
-            (dy.atan2(dx), dx.hypot(dy))
+            (basis(dy.atan2(dx)), dx.hypot(dy))
         })
         .collect();
     let scale = 0.5 * ((hi[0] - lo[0]) + (hi[1] - lo[1])) * 0.5;
-    let mut keep = vec![true; polar.len()];
-    let mut coef = DVector::<f64>::zeros(m);
+    let mut keep = vec![true; rows.len()];
+    let mut coef = SVector::<f64, M>::zeros();
+    let mut res = Vec::with_capacity(rows.len());
     for round in 0..3 {
-        let mut a = DMatrix::<f64>::zeros(m, m);
-        let mut b = DVector::<f64>::zeros(m);
+        let mut a = SMatrix::<f64, M, M>::zeros();
+        let mut b = SVector::<f64, M>::zeros();
         let mut n = 0usize;
-        for ((ang, r), k) in polar.iter().zip(&keep) {
+        for ((x, r), k) in rows.iter().zip(&keep) {
             if *k {
-                let x = DVector::from_vec(basis(*ang));
-                a += &x * x.transpose();
-                b += &x * *r;
+                for j in 0..M {
+                    for i in 0..M {
+                        a[(i, j)] += x[i] * x[j];
+                    }
+                    b[j] += x[j] * *r;
+                }
                 n += 1;
             }
         }
-        if n < m + 2 {
+        if n < M + 2 {
             return None;
         }
         // Damping of the higher harmonics, relative to the data's weight.
-        for k in 1..m {
+        for k in 1..M {
             let order = k.div_ceil(2) as f64;
             a[(k, k)] += 1e-4 * n as f64 * order * order;
         }
@@ -152,19 +157,20 @@ pub fn smooth_perimeter(points: &[[f64; 2]]) -> Option<(f64, Vec<[f64; 2]>)> {
         if round == 2 {
             break;
         }
-        let res: Vec<f64> = polar
-            .iter()
-            .map(|(ang, r)| (r - DVector::from_vec(basis(*ang)).dot(&coef)).abs())
-            .collect();
+        res.clear();
+        res.extend(rows.iter().map(|(x, r)| (r - x.dot(&coef)).abs()));
         let mut sorted = res.clone();
-        sorted.sort_by(f64::total_cmp);
-        let limit = 2.5 * 1.4826 * sorted[sorted.len() / 2].max(1e-4 * scale.max(1e-3));
-        keep = res.iter().map(|r| *r <= limit).collect();
+        let mid = sorted.len() / 2;
+        let median = *sorted.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let limit = 2.5 * 1.4826 * median.max(1e-4 * scale.max(1e-3));
+        for (k, r) in keep.iter_mut().zip(&res) {
+            *k = *r <= limit;
+        }
     }
     let samples: Vec<[f64; 2]> = (0..720)
         .map(|i| {
             let a = std::f64::consts::TAU * i as f64 / 720.0 - std::f64::consts::PI;
-            let r = DVector::from_vec(basis(a)).dot(&coef).max(0.0);
+            let r = basis(a).dot(&coef).max(0.0);
             [c[0] + r * a.cos(), c[1] + r * a.sin()]
         })
         .collect();
