@@ -168,17 +168,55 @@ fn support_of(n: usize) -> f64 {
 /// The median distance from a point to its nearest neighbour, over up to 200 of the
 /// points spread through the cloud (the cloud's sampling, e.g. a voxel grid's leaf);
 /// 0 for fewer than two points.
+///
+/// Exact nearest neighbours (single precision, squared distances summed over x, y, z)
+/// by a sweep along x: from each sampled point outwards in x order until the x gap
+/// alone exceeds the nearest distance so far. For a few hundred queries this is
+/// cheaper than building a kd-tree over the whole cloud.
 fn point_spacing(pts: &[P3]) -> f64 {
     let cloud: Vec<[f32; 3]> = pts
         .iter()
         .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
         .collect();
-    let tree = crate::spatial::PointTree::new(&cloud);
+    let mut order: Vec<usize> = (0..cloud.len()).collect();
+    order.sort_unstable_by(|&a, &b| cloud[a][0].total_cmp(&cloud[b][0]));
+    let mut rank = vec![0usize; cloud.len()];
+    for (r, &i) in order.iter().enumerate() {
+        rank[i] = r;
+    }
+    let dist_sq = |a: &[f32; 3], b: &[f32; 3]| {
+        let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    };
+    let nearest = |i: usize| -> Option<f32> {
+        let q = &cloud[i];
+        let r = rank[i];
+        let mut best: Option<f32> = None;
+        let mut visit = |j: usize| -> bool {
+            let dx = cloud[j][0] - q[0];
+            if best.is_some_and(|b| dx * dx > b) {
+                return false;
+            }
+            let d = dist_sq(q, &cloud[j]);
+            best = Some(best.map_or(d, |b| b.min(d)));
+            true
+        };
+        for &j in &order[r + 1..] {
+            if !visit(j) {
+                break;
+            }
+        }
+        for &j in order[..r].iter().rev() {
+            if !visit(j) {
+                break;
+            }
+        }
+        best
+    };
     let step = (cloud.len() / 200).max(1);
-    let mut d: Vec<f64> = cloud
-        .iter()
+    let mut d: Vec<f64> = (0..cloud.len())
         .step_by(step)
-        .filter_map(|q| tree.nearest_k(q, 2).get(1).map(|n| f64::from(n.1).sqrt()))
+        .filter_map(|i| nearest(i).map(|n| f64::from(n).sqrt()))
         .collect();
     let m = super::axis::quantile(&mut d, 0.5);
     if m.is_finite() {
