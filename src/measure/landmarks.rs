@@ -534,20 +534,37 @@ pub fn measure_points(
         .collect();
     let gap = (GAP * base).max(2.0 * point_spacing(&ends));
     let outline_cap = OUTLINE_CAP * base;
+    // The points by height, so that each band reads only its own slice of them.
+    let mut by_z: Vec<usize> = (0..body.len()).collect();
+    by_z.sort_unstable_by(|&a, &b| body[a][2].total_cmp(&body[b][2]));
+    let heights: Vec<f64> = by_z.iter().map(|&i| body[i][2]).collect();
+    let mut in_band: Vec<usize> = Vec::new();
     // The trunk's points in the band at `z`, from the legs outwards until a gap (a head
     // hanging in front of the chest is not trunk), as `[distance outwards, t, z]`
     // sorted outwards; empty when the band has no trunk there.
-    let run_at = |z: f64, forward: bool| -> Vec<Sz> {
+    let mut run_at = |z: f64, forward: bool| -> Vec<Sz> {
         let sign = if forward { 1.0 } else { -1.0 };
         let start = if forward {
             front.centre()
         } else {
             -hind.centre()
         };
-        let mut run: Vec<Sz> = body
+        // The slice a nanometre wider than the band, then the band's own test, in the
+        // points' order (the stable sort below keeps it among equal distances).
+        let from = heights.partition_point(|&h| h < z - band - 1e-9);
+        let to = heights.partition_point(|&h| h <= z + band + 1e-9);
+        in_band.clear();
+        in_band.extend(by_z[from..to].iter().copied().filter(|&i| {
+            let p = &body[i];
+            (p[2] - z).abs() <= band && sign * p[0] >= start
+        }));
+        in_band.sort_unstable();
+        let mut run: Vec<Sz> = in_band
             .iter()
-            .filter(|p| (p[2] - z).abs() <= band && sign * p[0] >= start)
-            .map(|p| [sign * p[0], p[1], p[2]])
+            .map(|&i| {
+                let p = &body[i];
+                [sign * p[0], p[1], p[2]]
+            })
             .collect();
         run.sort_by(|a, b| a[0].total_cmp(&b[0]));
         if run.first().is_none_or(|p| p[0] - start > gap) {
@@ -561,7 +578,7 @@ pub fn measure_points(
         run
     };
     // The runs of the bands from `from` up to `to`, one band height apart: `(z, run)`.
-    let runs_of = |from: f64, to: f64, forward: bool| -> Vec<(f64, Vec<Sz>)> {
+    let mut runs_of = |from: f64, to: f64, forward: bool| -> Vec<(f64, Vec<Sz>)> {
         let mut out = Vec::new();
         let mut z = from;
         while z <= to {
