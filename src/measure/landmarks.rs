@@ -165,6 +165,19 @@ fn support_of(n: usize) -> f64 {
     (n as f64 / 10.0).min(1.0)
 }
 
+/// An integer that orders as `x.total_cmp` does (the same bit transform), so sorting
+/// by it is a plain integer sort.
+fn total_order_key(x: f64) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ ((((b >> 63) as u64) >> 1) as i64)
+}
+
+/// [`total_order_key`] for `f32`.
+fn total_order_key_f32(x: f32) -> i32 {
+    let b = x.to_bits() as i32;
+    b ^ ((((b >> 31) as u32) >> 1) as i32)
+}
+
 /// The median distance from a point to its nearest neighbour, over up to 200 of the
 /// points spread through the cloud (the cloud's sampling, e.g. a voxel grid's leaf);
 /// 0 for fewer than two points.
@@ -178,8 +191,13 @@ fn point_spacing(pts: &[P3]) -> f64 {
         .iter()
         .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
         .collect();
-    let mut order: Vec<usize> = (0..cloud.len()).collect();
-    order.sort_unstable_by(|&a, &b| cloud[a][0].total_cmp(&cloud[b][0]));
+    let mut keyed: Vec<(i32, usize)> = cloud
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (total_order_key_f32(p[0]), i))
+        .collect();
+    keyed.sort_unstable();
+    let order: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
     let mut rank = vec![0usize; cloud.len()];
     for (r, &i) in order.iter().enumerate() {
         rank[i] = r;
@@ -535,8 +553,13 @@ pub fn measure_points(
     let gap = (GAP * base).max(2.0 * point_spacing(&ends));
     let outline_cap = OUTLINE_CAP * base;
     // The points by height, so that each band reads only its own slice of them.
-    let mut by_z: Vec<usize> = (0..body.len()).collect();
-    by_z.sort_unstable_by(|&a, &b| body[a][2].total_cmp(&body[b][2]));
+    let mut keyed: Vec<(i64, usize)> = body
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (total_order_key(p[2]), i))
+        .collect();
+    keyed.sort_unstable();
+    let by_z: Vec<usize> = keyed.iter().map(|&(_, i)| i).collect();
     let heights: Vec<f64> = by_z.iter().map(|&i| body[i][2]).collect();
     let mut in_band: Vec<usize> = Vec::new();
     // The trunk's points in the band at `z`, from the legs outwards until a gap (a head
@@ -733,4 +756,53 @@ pub fn measure_points(
         rump,
         notes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn order_keys_sort_as_total_cmp() {
+        let v = [
+            1.5,
+            -0.0,
+            0.0,
+            -2.25,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1e-300,
+            -1e-300,
+            3.0,
+        ];
+        let mut by_cmp = v.to_vec();
+        by_cmp.sort_by(f64::total_cmp);
+        let mut by_key = v.to_vec();
+        by_key.sort_by_key(|x| total_order_key(*x));
+        assert_eq!(
+            by_cmp.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            by_key.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+        let w: Vec<f32> = v.iter().map(|x| *x as f32).collect();
+        let mut by_cmp = w.clone();
+        by_cmp.sort_by(f32::total_cmp);
+        let mut by_key = w;
+        by_key.sort_by_key(|x| total_order_key_f32(*x));
+        assert_eq!(
+            by_cmp.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            by_key.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn point_spacing_of_a_grid() {
+        let mut pts = Vec::new();
+        for i in 0..30 {
+            for j in 0..20 {
+                pts.push([i as f64 * 0.01, j as f64 * 0.01, 1.0]);
+            }
+        }
+        assert!((point_spacing(&pts) - 0.01).abs() < 1e-6);
+        assert_eq!(point_spacing(&pts[..1]), 0.0);
+    }
 }
