@@ -5,7 +5,9 @@
 //! The scan is made with the simulator: a dense 640 x 480 render of an animal standing
 //! in the barn from views all around it, its points and the floor within 1.5 m kept (a
 //! handheld scan holds the floor patch it stood on), truncated to `--points` and written
-//! as text. Then the chain runs `--runs` times and the medians are printed per step.
+//! as text. Then the chain runs `--runs` times and the medians are printed per step:
+//! wall time, and the CPU time of the (single) thread, which a loaded machine does not
+//! inflate.
 //!
 //! `scan_bench [--species cattle|sheep] [--points N] [--runs N] [--keep FILE.txt]`
 
@@ -72,6 +74,14 @@ fn make_scan(species: Species, target: usize) -> Result<Vec<[f32; 3]>> {
         .collect())
 }
 
+/// CPU time this thread has run so far (Linux's `/proc/thread-self/schedstat`, ns), so
+/// a loaded machine's waiting is not counted; `None` where it cannot be read.
+fn thread_cpu() -> Option<Duration> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(Duration::from_nanos(ns))
+}
+
 fn median(mut v: Vec<Duration>) -> Duration {
     v.sort();
     v[v.len() / 2]
@@ -109,19 +119,29 @@ fn run() -> Result<()> {
         pose: None,
     }];
     let (mut read, mut ground, mut meas, mut total) = (vec![], vec![], vec![], vec![]);
+    let mut cpu: [Vec<Duration>; 4] = Default::default();
     let mut outcome = String::new();
     for _ in 0..runs {
+        let c0 = thread_cpu();
         let t0 = Instant::now();
         let pts = load(&input)?;
+        let c1 = thread_cpu();
         let t1 = Instant::now();
         let g = find_ground(&pts, GroundHint::None, &params)?;
+        let c2 = thread_cpu();
         let t2 = Instant::now();
         let m = measure::measure(&g.animal, species, &params.measure);
+        let c3 = thread_cpu();
         let t3 = Instant::now();
         read.push(t1 - t0);
         ground.push(t2 - t1);
         meas.push(t3 - t2);
         total.push(t3 - t0);
+        if let (Some(c0), Some(c1), Some(c2), Some(c3)) = (c0, c1, c2, c3) {
+            for (v, d) in cpu.iter_mut().zip([c1 - c0, c2 - c1, c3 - c2, c3 - c0]) {
+                v.push(d);
+            }
+        }
         outcome = match m {
             Ok(m) => format!(
                 "{} ground, withers {:.3} m, girth {:.3} m",
@@ -136,14 +156,22 @@ fn run() -> Result<()> {
         "scan of {target} points ({species}, text {:.1} MB), median of {runs} runs",
         bytes as f64 / 1e6
     );
-    println!("| step | median ms |\n|---|---|");
-    for (name, v) in [
+    println!("| step | median ms (wall) | median ms (CPU, this thread) |\n|---|---|---|");
+    for ((name, v), c) in [
         ("read text file", read),
         ("filters + ground + animal", ground),
         ("measure", meas),
         ("total, file to BodySize", total),
-    ] {
-        println!("| {name} | {:.1} |", median(v).as_secs_f64() * 1e3);
+    ]
+    .into_iter()
+    .zip(cpu)
+    {
+        let c = if c.is_empty() {
+            "n/a".to_string()
+        } else {
+            format!("{:.1}", median(c).as_secs_f64() * 1e3)
+        };
+        println!("| {name} | {:.1} | {c} |", median(v).as_secs_f64() * 1e3);
     }
     println!("outcome: {outcome}");
     if temporary {
