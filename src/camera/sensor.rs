@@ -2,10 +2,13 @@
 //!
 //! - No return outside `[min_range, max_range]` (NaN point).
 //! - A return is dropped with probability `dropout` (a dark or saturated pixel).
-//! - The reported range is `range_scale * range + N(0, sigma^2)` along the pixel's ray,
-//!   `sigma = sigma_a + sigma_b * range^2`. `range_scale` models the systematic error
+//! - The reported range is `range_scale * (range + N(0, sigma^2))` along the pixel's
+//!   ray, `sigma = sigma_a + sigma_b * range^2`. `range_scale` models the systematic error
 //!   the calibration stage corrects (the cattle paper's raw ToF ranges were 10-17 %
-//!   short, a scale of 0.83-0.90); 1 means unbiased.
+//!   short, a scale of 0.83-0.90); 1 means unbiased. The scale is the camera's range
+//!   conversion (phase to metres), which scales the noise with the range: once the
+//!   scale is corrected, a biased camera is as noisy as an unbiased one, as a ToF
+//!   camera with a wrong conversion constant is.
 //!
 //! - Flying pixels: a pixel on a depth edge (a 4-neighbour's true range differs by more
 //!   than `edge_jump`) mixes the two surfaces' returns with probability `flying_pixels`:
@@ -124,7 +127,7 @@ impl SensorModel {
             Some(other) if flies => range + mixing * (other - range),
             _ => range,
         };
-        let measured = self.range_scale * range + self.sigma(range) * g;
+        let measured = self.range_scale * (range + self.sigma(range) * g);
         (measured > 0.0).then_some(measured)
     }
 }
@@ -185,6 +188,24 @@ mod tests {
         let mut rng = SplitMix64::new(0);
         let r = s.measure(2.0, &mut rng).expect("in range");
         assert!((r - 1.7).abs() < 1e-15);
+        // The noise is scaled with the range: corrected by 1 / range_scale, the biased
+        // camera reports what the unbiased one does.
+        let unbiased = SensorModel {
+            outliers: 0.0,
+            ..SensorModel::default()
+        };
+        let biased = SensorModel {
+            range_scale: 0.85,
+            ..unbiased
+        };
+        for k in 0..200u64 {
+            let (mut a, mut b) = (SplitMix64::new(k), SplitMix64::new(k));
+            let range = 1.0 + 0.02 * k as f64;
+            match (biased.measure(range, &mut a), unbiased.measure(range, &mut b)) {
+                (Some(x), Some(y)) => assert!((x / 0.85 - y).abs() < 1e-12, "{x} vs {y}"),
+                (x, y) => assert_eq!(x, y, "at {range}"),
+            }
+        }
         let s = SensorModel::default();
         assert_eq!(s.measure(0.2, &mut rng), None, "below min_range");
         assert_eq!(s.measure(f64::NAN, &mut rng), None);
