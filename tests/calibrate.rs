@@ -387,3 +387,45 @@ fn the_papers_whole_bias_range_is_corrected() {
         assert!((cal.correction.coefficients()[1] * scale - 1.0).abs() < 0.003);
     }
 }
+
+/// The goal for the calibration: with a 13 % short ToF, the rig's errors after
+/// `calibrate`'s correction are within 0.2 percentage points of the unbiased camera's,
+/// dimension by dimension (the README's table: `accuracy --cattle 20 --sheep 10 --seed 5
+/// --mode rig [--range-scale 0.87 --calibrate]`).
+#[test]
+fn the_calibrated_rig_measures_within_two_tenths_of_a_point_of_the_unbiased_camera() {
+    use livestock_perception::accuracy::{self, stats, Mode, Outcome, RangeSetup};
+    use livestock_perception::measure::{MeasureParams, Species};
+    let text = std::fs::read_to_string(repo("launch_configs/calibration_targets.yaml"))
+        .expect("the shipped targets");
+    let correction = accuracy::fit_correction(SCALE, &text).expect("fits");
+    let calibrated = RangeSetup {
+        range_scale: Some(SCALE),
+        correction: Some(correction),
+    };
+    let params = MeasureParams::default();
+    let run = |range: &RangeSetup| -> Vec<Outcome> {
+        [(Species::Cattle, 20), (Species::Sheep, 10)]
+            .into_iter()
+            .flat_map(|(species, n)| (0..n).map(move |i| accuracy::case(species, 5, i)))
+            .map(|case| accuracy::run_with(&case, Mode::Rig, &params, range).expect("runs"))
+            .collect()
+    };
+    let unbiased = stats(&run(&RangeSetup::default()));
+    let corrected = stats(&run(&calibrated));
+    for (u, c) in unbiased.iter().zip(&corrected) {
+        let (u_mean, c_mean) = (100.0 * u.mean_abs(), 100.0 * c.mean_abs());
+        assert!(
+            (c_mean - u_mean).abs() <= 0.2,
+            "{}: {c_mean:.2} % after calibration vs {u_mean:.2} % unbiased",
+            u.name
+        );
+        assert!(
+            c.missing <= u.missing + 4,
+            "{}: {} not measured after calibration vs {} unbiased",
+            u.name,
+            c.missing,
+            u.missing
+        );
+    }
+}
