@@ -57,7 +57,9 @@ fn options() -> Result<Options, String> {
         }
     }
     if o.runs == 0 || o.cattle + o.sheep == 0 {
-        return Err(format!("--runs and the number of animals must be > 0\n{USAGE}"));
+        return Err(format!(
+            "--runs and the number of animals must be > 0\n{USAGE}"
+        ));
     }
     if o.mode == Mode::Sequence {
         return Err("--mode must be frame or rig".into());

@@ -201,7 +201,10 @@ mod tests {
         for k in 0..200u64 {
             let (mut a, mut b) = (SplitMix64::new(k), SplitMix64::new(k));
             let range = 1.0 + 0.02 * k as f64;
-            match (biased.measure(range, &mut a), unbiased.measure(range, &mut b)) {
+            match (
+                biased.measure(range, &mut a),
+                unbiased.measure(range, &mut b),
+            ) {
                 (Some(x), Some(y)) => assert!((x / 0.85 - y).abs() < 1e-12, "{x} vs {y}"),
                 (x, y) => assert_eq!(x, y, "at {range}"),
             }

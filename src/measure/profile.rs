@@ -59,8 +59,7 @@ pub fn kth_largest_by(
     // Ties go to the earlier point (as a stable sort would order them), so the
     // selection picks the same point as sorting.
     let n = (k.max(1) - 1).min(idx.len() - 1);
-    let (_, nth, _) =
-        idx.select_nth_unstable_by(n, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let (_, nth, _) = idx.select_nth_unstable_by(n, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     Some(nth.1)
 }
 
