@@ -165,20 +165,76 @@ fn support_of(n: usize) -> f64 {
     (n as f64 / 10.0).min(1.0)
 }
 
+/// An integer that orders as `x.total_cmp` does (the same bit transform), so sorting
+/// by it is a plain integer sort.
+fn total_order_key(x: f64) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ ((((b >> 63) as u64) >> 1) as i64)
+}
+
+/// [`total_order_key`] for `f32`.
+fn total_order_key_f32(x: f32) -> i32 {
+    let b = x.to_bits() as i32;
+    b ^ ((((b >> 31) as u32) >> 1) as i32)
+}
+
 /// The median distance from a point to its nearest neighbour, over up to 200 of the
 /// points spread through the cloud (the cloud's sampling, e.g. a voxel grid's leaf);
 /// 0 for fewer than two points.
+///
+/// Exact nearest neighbours (single precision, squared distances summed over x, y, z)
+/// by a sweep along x: from each sampled point outwards in x order until the x gap
+/// alone exceeds the nearest distance so far. For a few hundred queries this is
+/// cheaper than building a kd-tree over the whole cloud.
 fn point_spacing(pts: &[P3]) -> f64 {
     let cloud: Vec<[f32; 3]> = pts
         .iter()
         .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
         .collect();
-    let tree = crate::spatial::PointTree::new(&cloud);
-    let step = (cloud.len() / 200).max(1);
-    let mut d: Vec<f64> = cloud
+    let mut keyed: Vec<(i32, usize)> = cloud
         .iter()
+        .enumerate()
+        .map(|(i, p)| (total_order_key_f32(p[0]), i))
+        .collect();
+    keyed.sort_unstable();
+    let order: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
+    let mut rank = vec![0usize; cloud.len()];
+    for (r, &i) in order.iter().enumerate() {
+        rank[i] = r;
+    }
+    let dist_sq = |a: &[f32; 3], b: &[f32; 3]| {
+        let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    };
+    let nearest = |i: usize| -> Option<f32> {
+        let q = &cloud[i];
+        let r = rank[i];
+        let mut best: Option<f32> = None;
+        let mut visit = |j: usize| -> bool {
+            let dx = cloud[j][0] - q[0];
+            if best.is_some_and(|b| dx * dx > b) {
+                return false;
+            }
+            let d = dist_sq(q, &cloud[j]);
+            best = Some(best.map_or(d, |b| b.min(d)));
+            true
+        };
+        for &j in &order[r + 1..] {
+            if !visit(j) {
+                break;
+            }
+        }
+        for &j in order[..r].iter().rev() {
+            if !visit(j) {
+                break;
+            }
+        }
+        best
+    };
+    let step = (cloud.len() / 200).max(1);
+    let mut d: Vec<f64> = (0..cloud.len())
         .step_by(step)
-        .filter_map(|q| tree.nearest_k(q, 2).get(1).map(|n| f64::from(n.1).sqrt()))
+        .filter_map(|i| nearest(i).map(|n| f64::from(n).sqrt()))
         .collect();
     let m = super::axis::quantile(&mut d, 0.5);
     if m.is_finite() {
@@ -496,20 +552,42 @@ pub fn measure_points(
         .collect();
     let gap = (GAP * base).max(2.0 * point_spacing(&ends));
     let outline_cap = OUTLINE_CAP * base;
+    // The points by height, so that each band reads only its own slice of them.
+    let mut keyed: Vec<(i64, usize)> = body
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (total_order_key(p[2]), i))
+        .collect();
+    keyed.sort_unstable();
+    let by_z: Vec<usize> = keyed.iter().map(|&(_, i)| i).collect();
+    let heights: Vec<f64> = by_z.iter().map(|&i| body[i][2]).collect();
+    let mut in_band: Vec<usize> = Vec::new();
     // The trunk's points in the band at `z`, from the legs outwards until a gap (a head
     // hanging in front of the chest is not trunk), as `[distance outwards, t, z]`
     // sorted outwards; empty when the band has no trunk there.
-    let run_at = |z: f64, forward: bool| -> Vec<Sz> {
+    let mut run_at = |z: f64, forward: bool| -> Vec<Sz> {
         let sign = if forward { 1.0 } else { -1.0 };
         let start = if forward {
             front.centre()
         } else {
             -hind.centre()
         };
-        let mut run: Vec<Sz> = body
+        // The slice a nanometre wider than the band, then the band's own test, in the
+        // points' order (the stable sort below keeps it among equal distances).
+        let from = heights.partition_point(|&h| h < z - band - 1e-9);
+        let to = heights.partition_point(|&h| h <= z + band + 1e-9);
+        in_band.clear();
+        in_band.extend(by_z[from..to].iter().copied().filter(|&i| {
+            let p = &body[i];
+            (p[2] - z).abs() <= band && sign * p[0] >= start
+        }));
+        in_band.sort_unstable();
+        let mut run: Vec<Sz> = in_band
             .iter()
-            .filter(|p| (p[2] - z).abs() <= band && sign * p[0] >= start)
-            .map(|p| [sign * p[0], p[1], p[2]])
+            .map(|&i| {
+                let p = &body[i];
+                [sign * p[0], p[1], p[2]]
+            })
             .collect();
         run.sort_by(|a, b| a[0].total_cmp(&b[0]));
         if run.first().is_none_or(|p| p[0] - start > gap) {
@@ -523,7 +601,7 @@ pub fn measure_points(
         run
     };
     // The runs of the bands from `from` up to `to`, one band height apart: `(z, run)`.
-    let runs_of = |from: f64, to: f64, forward: bool| -> Vec<(f64, Vec<Sz>)> {
+    let mut runs_of = |from: f64, to: f64, forward: bool| -> Vec<(f64, Vec<Sz>)> {
         let mut out = Vec::new();
         let mut z = from;
         while z <= to {
@@ -678,4 +756,53 @@ pub fn measure_points(
         rump,
         notes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn order_keys_sort_as_total_cmp() {
+        let v = [
+            1.5,
+            -0.0,
+            0.0,
+            -2.25,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1e-300,
+            -1e-300,
+            3.0,
+        ];
+        let mut by_cmp = v.to_vec();
+        by_cmp.sort_by(f64::total_cmp);
+        let mut by_key = v.to_vec();
+        by_key.sort_by_key(|x| total_order_key(*x));
+        assert_eq!(
+            by_cmp.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            by_key.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+        let w: Vec<f32> = v.iter().map(|x| *x as f32).collect();
+        let mut by_cmp = w.clone();
+        by_cmp.sort_by(f32::total_cmp);
+        let mut by_key = w;
+        by_key.sort_by_key(|x| total_order_key_f32(*x));
+        assert_eq!(
+            by_cmp.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            by_key.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn point_spacing_of_a_grid() {
+        let mut pts = Vec::new();
+        for i in 0..30 {
+            for j in 0..20 {
+                pts.push([i as f64 * 0.01, j as f64 * 0.01, 1.0]);
+            }
+        }
+        assert!((point_spacing(&pts) - 0.01).abs() < 1e-6);
+        assert_eq!(point_spacing(&pts[..1]), 0.0);
+    }
 }
