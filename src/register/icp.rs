@@ -5,7 +5,8 @@ use super::{skew, v64, IcpParams, Method, RegisterError, Registration};
 use crate::normals::{self, NormalParams};
 use crate::spatial::PointTree;
 use nalgebra::{
-    Cholesky, Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
+    Cholesky, DMatrix, DVector, Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion,
+    Vector3, Vector6,
 };
 
 /// Eigenvalues a local covariance is regularised to (normal direction first), as in
@@ -139,6 +140,86 @@ pub fn register_to(
     guess: &Isometry3<f64>,
     params: &IcpParams,
 ) -> Result<Registration, RegisterError> {
+    register_within(source, target, guess, params, None).map(|(r, _)| r)
+}
+
+/// What a refinement step may move ([`register_observable`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepLimits {
+    /// Directions whose eigenvalue is below this share of the largest are held, in
+    /// `[0, 1)`; 0 holds none.
+    pub min_eigen_ratio: f64,
+    /// `Some(up)`: only the motions of a view lying on a floor with this normal (unit
+    /// or not): a turn about `up` and a shift across it. Height, roll and pitch are held
+    /// (the floor fixed them).
+    pub planar_up: Option<Vector3<f64>>,
+}
+
+/// How well the correspondences of a registration's last step constrained the motion
+/// ([`register_observable`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observability {
+    /// Eigenvalues of the last step's normal equations (in the directions allowed),
+    /// smallest first, each divided by the largest: the motion is about the centroid of
+    /// the paired source points, its rotation scaled by their RMS distance from it (so a
+    /// turn and a shift that move the points alike weigh alike).
+    pub relative_eigenvalues: Vec<f64>,
+    /// Directions of the last step held at the guess (relative eigenvalue below
+    /// [`StepLimits::min_eigen_ratio`]).
+    pub held: usize,
+}
+
+/// [`register_to`] that moves only where the correspondences constrain the motion: at
+/// every Gauss-Newton step (point-to-plane or GICP) the normal equations are solved in
+/// the eigenvectors whose eigenvalue is at least `limits.min_eigen_ratio` times the
+/// largest (the motion about the paired points' centroid, rotation scaled by their
+/// spread; see [`Observability`]), optionally within the planar motions of
+/// [`StepLimits::planar_up`]; the weak directions (a slide along a near-cylindrical
+/// trunk, a roll about its axis) stay where the guess put them instead of wandering with
+/// the noise and the edges of a partial overlap. Point-to-point is refused (its step
+/// is closed-form).
+pub fn register_observable(
+    source: &[[f32; 3]],
+    target: &Target,
+    guess: &Isometry3<f64>,
+    params: &IcpParams,
+    limits: &StepLimits,
+) -> Result<(Registration, Observability), RegisterError> {
+    let ratio = limits.min_eigen_ratio;
+    if !(ratio.is_finite() && (0.0..1.0).contains(&ratio)) {
+        return Err(RegisterError::BadParameter {
+            name: "min_eigen_ratio",
+            reason: "must be in [0, 1)",
+            value: ratio,
+        });
+    }
+    if let Some(up) = limits.planar_up {
+        if !(up.iter().all(|v| v.is_finite()) && up.norm() > 0.0) {
+            return Err(RegisterError::BadParameter {
+                name: "planar_up",
+                reason: "must be a finite non-zero vector",
+                value: up.norm(),
+            });
+        }
+    }
+    if params.method == Method::PointToPoint {
+        return Err(RegisterError::BadParameter {
+            name: "method",
+            reason:
+                "must be point_to_plane or gicp for a limited step (point_to_point is closed-form)",
+            value: 0.0,
+        });
+    }
+    register_within(source, target, guess, params, Some(limits))
+}
+
+fn register_within(
+    source: &[[f32; 3]],
+    target: &Target,
+    guess: &Isometry3<f64>,
+    params: &IcpParams,
+    limits: Option<&StepLimits>,
+) -> Result<(Registration, Observability), RegisterError> {
     params.validate()?;
     if !is_finite(guess) {
         return Err(RegisterError::BadGuess);
@@ -183,6 +264,10 @@ pub fn register_to(
     let mut previous_mse: Option<f64> = None;
     let mut converged = false;
     let mut iterations = 0;
+    let mut observability = Observability {
+        relative_eigenvalues: Vec::new(),
+        held: 0,
+    };
     for iteration in 1..=params.max_iterations {
         iterations = iteration;
         correspond(&src, &current, target, max_sq, &mut moved, &mut pairs);
@@ -198,16 +283,32 @@ pub fn register_to(
             });
         }
         let mse = pairs.iter().map(|p| p.dist_sq).sum::<f64>() / pairs.len() as f64;
-        let step = match params.method {
-            Method::PointToPoint => point_to_point_step(&moved, target, &pairs),
-            Method::PointToPlane => point_to_plane_step(&moved, target, &pairs),
-            Method::Gicp => gicp_step(
-                &moved,
-                &current,
-                source_cov.as_deref().unwrap_or(&[]),
-                target,
-                &pairs,
+        let equations = match params.method {
+            Method::PointToPoint => None,
+            Method::PointToPlane => Some(
+                point_to_plane_equations(&moved, target, &pairs)
+                    .map(|(a, b)| (a, b, "point-to-plane")),
             ),
+            Method::Gicp => {
+                let (a, b) = gicp_equations(
+                    &moved,
+                    &current,
+                    source_cov.as_deref().unwrap_or(&[]),
+                    target,
+                    &pairs,
+                );
+                Some(Ok((a, b, "GICP")))
+            }
+        };
+        let step = match (equations, limits) {
+            (None, _) => point_to_point_step(&moved, target, &pairs),
+            (Some(Err(reason)), _) => Err(reason),
+            (Some(Ok((a, b, what))), None) => solve_step(a, b, what),
+            (Some(Ok((a, b, _))), Some(limits)) => {
+                let (step, seen) = solve_observable(a, b, &moved, &pairs, limits);
+                observability = seen;
+                Ok(step)
+            }
         }
         .map_err(|reason| RegisterError::Diverged { iteration, reason })?;
         if !is_finite(&step) {
@@ -244,14 +345,17 @@ pub fn register_to(
             iterations,
         });
     }
-    Ok(Registration {
-        target_from_source: current,
-        fitness,
-        rmse_m,
-        correspondences: pairs.len(),
-        iterations,
-        converged,
-    })
+    Ok((
+        Registration {
+            target_from_source: current,
+            fitness,
+            rmse_m,
+            correspondences: pairs.len(),
+            iterations,
+            converged,
+        },
+        observability,
+    ))
 }
 
 /// True when every number of the isometry is finite.
@@ -356,13 +460,102 @@ fn solve_step(a: Matrix6<f64>, b: Vector6<f64>, what: &str) -> Result<Isometry3<
     ))
 }
 
-/// One Gauss-Newton step of the point-to-plane cost `sum ((R p + t - q) . n)^2` about
-/// the identity, over the pairs whose target normal is defined.
-fn point_to_plane_step(
+/// The step of the normal equations `A x = -b` (`x` = rotation vector, translation about
+/// the origin) solved only in their well-conditioned directions: the motion is
+/// re-expressed about the centroid `c` of the paired source points (`x = M x'`,
+/// `t = t' + c x omega`) with the rotation scaled by their RMS spread `L`
+/// (`omega = omega' / L`), so the six directions are comparable in metres; restricted
+/// to the planar motions when `limits.planar_up` is given; the eigenvectors whose
+/// eigenvalue is below the ratio times the largest get no step. Returns the step and
+/// what was seen.
+fn solve_observable(
+    a: Matrix6<f64>,
+    b: Vector6<f64>,
+    moved: &[Vector3<f64>],
+    pairs: &[Pair],
+    limits: &StepLimits,
+) -> (Isometry3<f64>, Observability) {
+    let n = pairs.len().max(1) as f64;
+    let c = pairs.iter().map(|p| moved[p.source]).sum::<Vector3<f64>>() / n;
+    let spread = (pairs
+        .iter()
+        .map(|p| (moved[p.source] - c).norm_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt()
+        .max(1e-6);
+    // x = M D x_s with M = [[I, 0], [skew(c), I]] (t = t' + c x omega), D = diag(I / L, I).
+    let mut md = Matrix6::<f64>::identity();
+    md.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&c));
+    for col in 0..3 {
+        for row in 0..6 {
+            md[(row, col)] /= spread;
+        }
+    }
+    // The allowed directions in the scaled, centred coordinates (columns).
+    let basis: DMatrix<f64> = match limits.planar_up {
+        None => DMatrix::identity(6, 6),
+        Some(up) => {
+            let up = up.normalize();
+            let helper = if up.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
+            let u1 = up.cross(&helper).normalize();
+            let u2 = up.cross(&u1);
+            let mut m = DMatrix::zeros(6, 3);
+            for i in 0..3 {
+                m[(i, 0)] = up[i];
+                m[(3 + i, 1)] = u1[i];
+                m[(3 + i, 2)] = u2[i];
+            }
+            m
+        }
+    };
+    let a_s = md.transpose() * a * md;
+    let b_s = md.transpose() * b;
+    let a_r = basis.transpose() * DMatrix::from_column_slice(6, 6, a_s.as_slice()) * &basis;
+    let b_r = basis.transpose() * DVector::from_column_slice(b_s.as_slice());
+    let eigen = nalgebra::SymmetricEigen::new(a_r);
+    let largest = eigen.eigenvalues.iter().copied().fold(0.0, f64::max);
+    let mut y = DVector::zeros(basis.ncols());
+    let mut relative = Vec::with_capacity(basis.ncols());
+    let mut held = 0;
+    for (i, &lambda) in eigen.eigenvalues.iter().enumerate() {
+        relative.push(if largest > 0.0 { lambda / largest } else { 0.0 });
+        if largest > 0.0 && lambda > limits.min_eigen_ratio * largest && lambda > 0.0 {
+            let v = eigen.eigenvectors.column(i);
+            y -= v * (v.dot(&b_r) / lambda);
+        } else {
+            held += 1;
+        }
+    }
+    relative.sort_by(f64::total_cmp);
+    let x_s = &basis * y;
+    let x = md * Vector6::from_column_slice(x_s.as_slice());
+    let omega = Vector3::new(x[0], x[1], x[2]);
+    let t = Vector3::new(x[3], x[4], x[5]);
+    (
+        Isometry3::from_parts(
+            Translation3::from(t),
+            UnitQuaternion::from_scaled_axis(omega),
+        ),
+        Observability {
+            relative_eigenvalues: relative,
+            held,
+        },
+    )
+}
+
+/// The Gauss-Newton normal equations `(A, b)` of the point-to-plane cost
+/// `sum ((R p + t - q) . n)^2` about the identity, over the pairs whose target normal is
+/// defined (the step solves `A x = -b`, `x` = rotation vector, translation).
+fn point_to_plane_equations(
     moved: &[Vector3<f64>],
     target: &Target,
     pairs: &[Pair],
-) -> Result<Isometry3<f64>, String> {
+) -> Result<(Matrix6<f64>, Vector6<f64>), String> {
     let normals = target.normals.as_deref().unwrap_or(&[]);
     let mut a = Matrix6::zeros();
     let mut b = Vector6::zeros();
@@ -383,18 +576,19 @@ fn point_to_plane_step(
     if used < 6 {
         return Err(format!("only {used} pairs have a target normal (6 needed)"));
     }
-    solve_step(a, b, "point-to-plane")
+    Ok((a, b))
 }
 
-/// One Gauss-Newton step of the GICP cost `sum d^T (C_q + R C_p R^T)^-1 d` with
-/// `d = q - (R p + t)`, about the identity, the combined covariances held fixed.
-fn gicp_step(
+/// The Gauss-Newton normal equations `(A, b)` of the GICP cost
+/// `sum d^T (C_q + R C_p R^T)^-1 d` with `d = q - (R p + t)`, about the identity, the
+/// combined covariances held fixed.
+fn gicp_equations(
     moved: &[Vector3<f64>],
     current: &Isometry3<f64>,
     source_cov: &[Matrix3<f64>],
     target: &Target,
     pairs: &[Pair],
-) -> Result<Isometry3<f64>, String> {
+) -> (Matrix6<f64>, Vector6<f64>) {
     let target_cov = target.covariances.as_deref().unwrap_or(&[]);
     let r = current.rotation.to_rotation_matrix().into_inner();
     let mut a = Matrix6::zeros();
@@ -422,7 +616,7 @@ fn gicp_step(
         b.fixed_view_mut::<3, 1>(0, 0).add_assign(&g_r);
         b.fixed_view_mut::<3, 1>(3, 0).add_assign(&g_t);
     }
-    solve_step(a, b, "GICP")
+    (a, b)
 }
 
 use std::ops::AddAssign;

@@ -31,7 +31,7 @@ pub mod rig;
 pub mod stitch;
 
 pub use coarse::coarse_guess;
-pub use icp::{register, register_to, Target};
+pub use icp::{register, register_observable, register_to, Observability, StepLimits, Target};
 pub use mls::{moving_least_squares, MlsError, MlsParams, Smoothed};
 
 use crate::params::{
@@ -420,6 +420,86 @@ mod tests {
         assert_eq!(
             IcpParams::from_params(&p, "icp.").expect("defaults"),
             IcpParams::default()
+        );
+    }
+
+    /// Half a cylinder (radius 0.3 m, 1.6 m along x, the side a camera sees) sampled
+    /// on a grid, offset by `phase` grid steps.
+    fn half_cylinder(phase: f64) -> Vec<[f32; 3]> {
+        let mut pts = Vec::new();
+        for i in 0..160 {
+            for j in 0..90 {
+                let x = -0.8 + (f64::from(i) + phase) * 0.01;
+                let a = (f64::from(j) + phase) * 2f64.to_radians();
+                pts.push([
+                    x as f32,
+                    (-0.3 * a.sin()) as f32,
+                    (1.0 + 0.3 * a.cos()) as f32,
+                ]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn a_limited_step_corrects_what_is_seen_and_keeps_the_guess_along_the_axis() {
+        let params = IcpParams::default();
+        let target = Target::new(&half_cylinder(0.0), &params).expect("target");
+        // The source is 12 mm off across the axis and 10 mm along it.
+        let off = Isometry3::translation(0.010, 0.012, 0.0);
+        let source: Vec<[f32; 3]> = half_cylinder(0.5)
+            .iter()
+            .map(|p| {
+                let q = off.transform_point(&nalgebra::Point3::new(
+                    f64::from(p[0]),
+                    f64::from(p[1]),
+                    f64::from(p[2]),
+                ));
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+            .collect();
+        let limits = StepLimits {
+            min_eigen_ratio: 0.02,
+            planar_up: None,
+        };
+        let (r, seen) =
+            register_observable(&source, &target, &Isometry3::identity(), &params, &limits)
+                .expect("registers");
+        let t = r.target_from_source.translation.vector;
+        // Across the axis (y, and z through the curvature) corrected; along it (x, no
+        // constraint on a cylinder) left at the guess, not wandered off.
+        assert!((t.y + 0.012).abs() < 1e-3, "{t:?}");
+        assert!(t.x.abs() < 1e-3, "{t:?}");
+        assert!(seen.held >= 1, "{seen:?}");
+        assert_eq!(seen.relative_eigenvalues.len(), 6);
+        // On a floor with normal z: only x, y and the turn about z move.
+        let planar = StepLimits {
+            min_eigen_ratio: 0.02,
+            planar_up: Some(Vector3::z()),
+        };
+        let (r, seen) =
+            register_observable(&source, &target, &Isometry3::identity(), &params, &planar)
+                .expect("registers");
+        let iso = r.target_from_source;
+        assert!(iso.translation.vector.z.abs() < 1e-9, "{iso:?}");
+        let axis = iso.rotation.scaled_axis();
+        assert!(axis.x.abs() < 1e-9 && axis.y.abs() < 1e-9, "{axis:?}");
+        assert!((iso.translation.vector.y + 0.012).abs() < 1e-3, "{iso:?}");
+        assert_eq!(seen.relative_eigenvalues.len(), 3);
+        // Bad limits are refused by name.
+        let bad = StepLimits {
+            min_eigen_ratio: 1.5,
+            planar_up: None,
+        };
+        let e = register_observable(&source, &target, &Isometry3::identity(), &params, &bad)
+            .expect_err("ratio out of range");
+        assert!(e.to_string().contains("min_eigen_ratio"), "{e}");
+        let bad = StepLimits {
+            min_eigen_ratio: 0.0,
+            planar_up: Some(Vector3::zeros()),
+        };
+        assert!(
+            register_observable(&source, &target, &Isometry3::identity(), &params, &bad).is_err()
         );
     }
 
