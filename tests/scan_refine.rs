@@ -140,7 +140,6 @@ fn worst(a: &ScanResult, b: &ScanResult) -> (f64, &'static str) {
 }
 
 #[test]
-#[ignore = "goal not met yet: the top view comes back to 4.6 mm / 0.11 degree, the right view stays 11.9 mm / 0.85 degree off (run with --ignored --nocapture)"]
 fn refined_poses_measure_as_the_true_ones() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let views = rig()?;
@@ -172,10 +171,13 @@ fn refined_poses_measure_as_the_true_ones() -> Result<()> {
             .clamp(-1.0, 1.0)
             .acos()
             .to_degrees();
+        let left = c * livestock_perception::register::isometry_from_rigid(e);
         eprintln!(
-            "view {}: residual {:.2} mm {residual_deg:.3} deg",
+            "view {}: residual {:.2} mm {residual_deg:.3} deg (translation {:.2?} mm, rotation vector {:.3?} deg)",
             k + 1,
-            residual_t * 1e3
+            residual_t * 1e3,
+            (left.translation.vector * 1e3).as_slice(),
+            (left.rotation.scaled_axis() * 180.0 / std::f64::consts::PI).as_slice()
         );
         assert!(
             residual_t < 0.006 && residual_deg < 0.15,

@@ -12,10 +12,11 @@
 //! extrinsics can be off, is reported and left out of the model.
 
 use super::stitch::{thin, ApproximateSync, StitchError};
-use super::{moving_least_squares, IcpParams, MlsParams, RegisterError};
+use super::{moving_least_squares, IcpParams, MlsParams, RegisterError, StepLimits};
 use crate::cloud::Cloud;
 use crate::msg::TfMessage;
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use crate::segment::{fit_plane, least_squares_plane, AxisConstraint, RansacParams};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 use yaml_rust2::{Yaml, YamlLoader};
@@ -247,73 +248,368 @@ impl RigStitcher {
 /// Per view after the first: the ICP correction applied, or why the view was left out.
 pub type Corrections = Vec<Result<Isometry3<f64>, RegisterError>>;
 
+/// Directions of a refinement step whose eigenvalue is below this share of the largest
+/// are held at the given pose ([`super::register_observable`]): a slide along the trunk
+/// that only the ends of a partial overlap see.
+pub const MIN_EIGEN_RATIO: f64 = 0.02;
+
+/// The share of `min_fitness` the first pass asks of a view onto the views before it.
+const FIRST_PASS_FITNESS_SHARE: f64 = 0.5;
+
+/// Rounds of the joint refinement after the first pass at most.
+pub const JOINT_ROUNDS: usize = 6;
+
+/// A joint round that moves no view by more than this (m, and degrees) ends it.
+const JOINT_STILL: (f64, f64) = (1e-4, 0.005);
+
+/// The floor: a RANSAC plane (this threshold, m) holding at least this share of the
+/// reference view's points; another view's floor is the plane within
+/// [`FLOOR_MAX_TILT_DEG`] and [`FLOOR_MAX_OFFSET_M`] of it (the poses are near).
+const FLOOR_RANSAC_M: f64 = 0.02;
+const FLOOR_MIN_SHARE: f64 = 0.1;
+const FLOOR_MAX_TILT_DEG: f64 = 10.0;
+const FLOOR_MAX_OFFSET_M: f64 = 0.1;
+/// The floor's least-squares refits after RANSAC, within this band, m.
+const FLOOR_REFITS: usize = 3;
+const FLOOR_REFIT_BAND_M: f64 = 0.06;
+/// Points within this of their view's floor are the floor's: left out of the planar ICP.
+const FLOOR_BAND_M: f64 = 0.03;
+
+fn moved_by<'a>(
+    points: &'a [[f32; 3]],
+    by: &Isometry3<f64>,
+) -> impl Iterator<Item = [f32; 3]> + 'a {
+    let by = *by;
+    points.iter().map(move |p| {
+        let q = by.transform_point(&nalgebra::Point3::new(
+            f64::from(p[0]),
+            f64::from(p[1]),
+            f64::from(p[2]),
+        ));
+        [q.x as f32, q.y as f32, q.z as f32]
+    })
+}
+
+/// A view's floor: unit normal pointing up (to the side most of the other points are
+/// on, or along `near`'s normal) and the plane's centroid of inliers.
+#[derive(Debug, Clone, Copy)]
+struct Floor {
+    normal: Vector3<f64>,
+    offset: f64,
+    centroid: Vector3<f64>,
+}
+
+impl Floor {
+    fn distance(&self, p: &[f32; 3]) -> f64 {
+        self.normal.dot(&Vector3::new(
+            f64::from(p[0]),
+            f64::from(p[1]),
+            f64::from(p[2]),
+        )) + self.offset
+    }
+}
+
+/// The floor of `points`: the largest plane (of the reference view), or the plane near
+/// the reference's `near` (another view, by its given pose).
+fn find_floor(points: &[[f32; 3]], near: Option<&Floor>) -> Option<Floor> {
+    let params = RansacParams {
+        distance_threshold_m: FLOOR_RANSAC_M,
+        constraint: match near {
+            None => AxisConstraint::None,
+            Some(f) => AxisConstraint::Along {
+                axis: [f.normal.x, f.normal.y, f.normal.z],
+                eps_rad: FLOOR_MAX_TILT_DEG.to_radians(),
+            },
+        },
+        ..RansacParams::default()
+    };
+    let fit = fit_plane(points, &params)?;
+    let mut plane = fit.coefficients;
+    let mut inliers = fit.inliers;
+    // Far floor points are noisier than the RANSAC threshold: a refit within it sticks
+    // to the tilt of the first model (the window cuts the noise unevenly). Refit within
+    // a wider band until the plane settles.
+    for _ in 0..FLOOR_REFITS {
+        let n = Vector3::new(plane[0], plane[1], plane[2]);
+        let band: Vec<usize> = (0..points.len())
+            .filter(|&i| {
+                let p = points[i];
+                (n.dot(&Vector3::new(
+                    f64::from(p[0]),
+                    f64::from(p[1]),
+                    f64::from(p[2]),
+                )) + plane[3])
+                    .abs()
+                    < FLOOR_REFIT_BAND_M
+            })
+            .collect();
+        match least_squares_plane(points, &band) {
+            Some(refit) => {
+                plane = refit;
+                inliers = band;
+            }
+            None => break,
+        }
+    }
+    let [a, b, c, d] = plane;
+    let mut normal = Vector3::new(a, b, c);
+    let norm = normal.norm();
+    if !(norm > 0.0 && d.is_finite()) {
+        return None;
+    }
+    normal /= norm;
+    let mut offset = d / norm;
+    let mut centroid = Vector3::zeros();
+    for &i in &inliers {
+        let p = points[i];
+        centroid += Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+    }
+    centroid /= inliers.len().max(1) as f64;
+    let up = match near {
+        Some(f) => normal.dot(&f.normal) >= 0.0,
+        None => {
+            if (inliers.len() as f64) < FLOOR_MIN_SHARE * points.len() as f64 {
+                return None;
+            }
+            let above = points
+                .iter()
+                .filter(|p| {
+                    let q = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                    normal.dot(&q) + offset > FLOOR_BAND_M
+                })
+                .count();
+            let below = points
+                .iter()
+                .filter(|p| {
+                    let q = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                    normal.dot(&q) + offset < -FLOOR_BAND_M
+                })
+                .count();
+            above >= below
+        }
+    };
+    if !up {
+        normal = -normal;
+        offset = -offset;
+    }
+    let floor = Floor {
+        normal,
+        offset,
+        centroid,
+    };
+    if let Some(f) = near {
+        if f.distance(&[centroid.x as f32, centroid.y as f32, centroid.z as f32])
+            .abs()
+            > FLOOR_MAX_OFFSET_M
+        {
+            return None;
+        }
+    }
+    Some(floor)
+}
+
+/// The correction that lays `floor` onto `reference`: the smallest turn of its normal
+/// onto the reference's about its inliers' centroid, then the shift along the normal
+/// that puts the centroid on the reference plane.
+fn floor_alignment(floor: &Floor, reference: &Floor) -> Isometry3<f64> {
+    let turn = UnitQuaternion::rotation_between(&floor.normal, &reference.normal)
+        .unwrap_or_else(UnitQuaternion::identity);
+    let c = floor.centroid;
+    let landed = c - reference.normal * (reference.normal.dot(&c) + reference.offset);
+    // p -> turn (p - c) + landed
+    Isometry3::from_parts(Translation3::from(landed - turn * c), turn)
+}
+
 /// ICP refinement of given poses: `views` are already in one world frame by their
-/// poses; each view after the first is registered by ICP onto the views merged before it
-/// (guess: the identity) and merged moved by the correction found. A view whose
-/// registration fails, or whose correction exceeds `max_correction` (translation m,
-/// rotation degrees), is left out. Returns the merged points and, per view after the
-/// first, the correction (`world_from_world_as_posed`) or why it failed.
+/// poses (the first view is the reference and stays).
+///
+/// When the reference view holds a floor (its largest plane, at least a tenth of its
+/// points) and another view holds the same floor (a plane within 10 degrees and 10 cm of
+/// it), that view's floor is laid onto the reference's: height, roll and pitch come
+/// from thousands of floor points, not from the animal, whose near-cylindrical trunk
+/// leaves a roll about its axis almost free. The rest of the pose (a turn about the
+/// floor normal, a shift across it) is refined by ICP on the points off the floor, a
+/// view without a floor by ICP in all six directions. A first pass registers each view
+/// onto the views registered before it, asking half of `min_fitness` of the partial
+/// overlap (one that does not register is tried again after the others); then every view is registered again, in turn, onto all the
+/// others as they now lie, until a round moves none of them (multiway refinement: a
+/// view that overlaps the reference only a little is held by the views it does
+/// overlap). Every ICP step moves only in the directions its correspondences constrain
+/// ([`super::register_observable`] with [`MIN_EIGEN_RATIO`]), so a weakly seen slide
+/// keeps the given pose. A view whose first registration fails, or whose correction
+/// exceeds `max_correction` (translation m, rotation degrees), is left out. Returns the
+/// merged points and, per view after the first, the correction
+/// (`world_from_world_as_posed`) or why it failed.
 pub fn refine_views(
     views: &[Vec<[f32; 3]>],
     icp: &IcpParams,
     max_correction: Option<(f64, f64)>,
 ) -> Result<(Vec<[f32; 3]>, Corrections), StitchError> {
     icp.validate()?;
-    let mut merged: Vec<[f32; 3]> = Vec::new();
-    let mut corrections = Vec::new();
-    for (k, view) in views.iter().enumerate() {
-        let finite: Vec<[f32; 3]> = view
-            .iter()
-            .filter(|p| p.iter().all(|v| v.is_finite()))
-            .copied()
-            .collect();
-        if k == 0 {
-            merged = finite;
-            continue;
+    if icp.method == super::Method::PointToPoint {
+        return Err(StitchError::Register(RegisterError::BadParameter {
+            name: "method",
+            reason: "must be point_to_plane or gicp to refine poses",
+            value: 0.0,
+        }));
+    }
+    let finite: Vec<Vec<[f32; 3]>> = views
+        .iter()
+        .map(|v| {
+            v.iter()
+                .filter(|p| p.iter().all(|c| c.is_finite()))
+                .copied()
+                .collect()
+        })
+        .collect();
+    if finite.is_empty() {
+        return Ok((Vec::new(), Vec::new()));
+    }
+    let reference_floor = find_floor(&finite[0], None);
+    // Per view: the floor alignment (or the identity), whether its motion is planar, and
+    // its points off the floor (all of them without a floor).
+    let mut start = vec![Isometry3::identity()];
+    let mut planar = vec![reference_floor.is_some()];
+    let mut off_floor: Vec<Vec<[f32; 3]>> = Vec::with_capacity(finite.len());
+    for (k, view) in finite.iter().enumerate() {
+        let floor = match (&reference_floor, k) {
+            (Some(r), 0) => Some(*r),
+            (Some(r), _) => find_floor(view, Some(r)),
+            (None, _) => None,
+        };
+        if k > 0 {
+            start.push(match (&floor, &reference_floor) {
+                (Some(f), Some(r)) => floor_alignment(f, r),
+                _ => Isometry3::identity(),
+            });
+            planar.push(floor.is_some());
         }
-        if merged.len() < 3 {
-            corrections.push(Err(RegisterError::TooFewPoints {
+        off_floor.push(match &floor {
+            Some(f) => view
+                .iter()
+                .filter(|p| f.distance(p) > FLOOR_BAND_M)
+                .copied()
+                .collect(),
+            None => view.clone(),
+        });
+    }
+    let up = reference_floor.map(|f| f.normal);
+    let exceeds = |c: &Isometry3<f64>| {
+        max_correction.is_some_and(|(m, deg)| {
+            c.translation.vector.norm() > m || c.rotation.angle().to_degrees() > deg
+        })
+    };
+    // Per view: its correction so far, or why it is out.
+    let mut state: Vec<Result<Isometry3<f64>, RegisterError>> = vec![Ok(Isometry3::identity())];
+    // The union of the off-floor points of the views `keep` selects, each moved by its
+    // correction.
+    let union = |state: &[Result<Isometry3<f64>, RegisterError>], keep: &dyn Fn(usize) -> bool| {
+        let mut out = Vec::new();
+        for (j, s) in state.iter().enumerate() {
+            if let (true, Ok(c)) = (keep(j), s) {
+                out.extend(moved_by(&off_floor[j], c));
+            }
+        }
+        out
+    };
+    // The first pass meets partial overlaps (a side view onto the top view covers half
+    // of it): it asks for half the fitness; the joint rounds, onto all the other views,
+    // for the whole.
+    let first_pass = IcpParams {
+        min_fitness: icp.min_fitness * FIRST_PASS_FITNESS_SHARE,
+        ..icp.clone()
+    };
+    let register_onto = |k: usize,
+                         target: Vec<[f32; 3]>,
+                         guess: &Isometry3<f64>,
+                         icp: &IcpParams|
+     -> Result<Isometry3<f64>, RegisterError> {
+        if target.len() < 3 {
+            return Err(RegisterError::TooFewPoints {
                 cloud: "target",
-                points: merged.len(),
+                points: target.len(),
                 needed: 3,
-            }));
-            continue;
+            });
         }
-        let target = super::Target::new(&merged, icp)?;
-        match super::register_to(&finite, &target, &Isometry3::identity(), icp) {
-            Ok(r)
-                if max_correction.is_some_and(|(m, deg)| {
-                    r.target_from_source.translation.vector.norm() > m
-                        || r.target_from_source.rotation.angle().to_degrees() > deg
-                }) =>
-            {
-                let (m, deg) = max_correction.unwrap_or_default();
-                corrections.push(Err(RegisterError::Diverged {
-                    iteration: r.iterations,
-                    reason: format!(
-                        "the correction ({:.1} mm, {:.2} degrees) exceeds the {:.1} mm, {deg:.2} degrees the given pose may be off",
-                        r.target_from_source.translation.vector.norm() * 1e3,
-                        r.target_from_source.rotation.angle().to_degrees(),
-                        m * 1e3
-                    ),
-                }));
+        let target = super::Target::new(&target, icp)?;
+        let limits = StepLimits {
+            min_eigen_ratio: MIN_EIGEN_RATIO,
+            planar_up: if planar[k] { up } else { None },
+        };
+        super::register_observable(&off_floor[k], &target, guess, icp, &limits)
+            .map(|(r, _)| r.target_from_source)
+    };
+    let too_large = |c: &Isometry3<f64>, iteration: usize| {
+        RegisterError::Diverged {
+        iteration,
+        reason: format!(
+            "the correction ({:.1} mm, {:.2} degrees) exceeds the {:.1} mm, {:.2} degrees the given pose may be off",
+            c.translation.vector.norm() * 1e3,
+            c.rotation.angle().to_degrees(),
+            max_correction.map_or(0.0, |m| m.0 * 1e3),
+            max_correction.map_or(0.0, |m| m.1)
+        ),
+    }
+    };
+    // The first pass: each view onto those registered so far, in order; a view that
+    // does not register (too little overlap with those) is tried again after the
+    // others, until a pass registers none.
+    state.extend((1..finite.len()).map(|_| {
+        Err(RegisterError::TooFewPoints {
+            cloud: "target",
+            points: 0,
+            needed: 3,
+        })
+    }));
+    let mut placed = vec![false; finite.len()];
+    placed[0] = true;
+    loop {
+        let mut progress = false;
+        for k in 1..finite.len() {
+            if placed[k] {
+                continue;
             }
-            Ok(r) => {
-                let t = r.target_from_source;
-                merged.extend(finite.iter().map(|p| {
-                    let q = t.transform_point(&nalgebra::Point3::new(
-                        f64::from(p[0]),
-                        f64::from(p[1]),
-                        f64::from(p[2]),
-                    ));
-                    [q.x as f32, q.y as f32, q.z as f32]
-                }));
-                corrections.push(Ok(t));
+            let target = union(&state, &|j| placed[j]);
+            state[k] = match register_onto(k, target, &start[k], &first_pass) {
+                Ok(c) if exceeds(&c) => Err(too_large(&c, 0)),
+                other => other,
+            };
+            if state[k].is_ok() {
+                placed[k] = true;
+                progress = true;
             }
-            Err(e) => corrections.push(Err(e)),
+        }
+        if !progress {
+            break;
         }
     }
-    Ok((merged, corrections))
+    for _ in 0..JOINT_ROUNDS {
+        let mut largest = (0.0f64, 0.0f64);
+        for k in 1..finite.len() {
+            let Ok(current) = state[k] else { continue };
+            let target = union(&state, &|j| j != k);
+            // A step that fails or goes too far is not taken: the view keeps its pose.
+            if let Ok(next) = register_onto(k, target, &current, icp) {
+                if exceeds(&next) {
+                    continue;
+                }
+                let step = next * current.inverse();
+                largest.0 = largest.0.max(step.translation.vector.norm());
+                largest.1 = largest.1.max(step.rotation.angle().to_degrees());
+                state[k] = Ok(next);
+            }
+        }
+        if largest.0 < JOINT_STILL.0 && largest.1 < JOINT_STILL.1 {
+            break;
+        }
+    }
+    let mut merged = Vec::new();
+    for (j, s) in state.iter().enumerate() {
+        if let Ok(c) = s {
+            merged.extend(moved_by(&finite[j], c));
+        }
+    }
+    Ok((merged, state.into_iter().skip(1).collect()))
 }
 
 /// The finite points of a camera-frame cloud moved into the world and kept inside `crop`.
