@@ -201,8 +201,9 @@ impl MultiProcessor for Worker {
     }
 }
 
-const RANGES: [(&str, ParamRange); 5] = [
+const RANGES: [(&str, ParamRange); 6] = [
     ("views", int_range(1, 100_000)),
+    ("register_min_height_share", double_range(0.0, 0.99)),
     ("min_view_points", int_range(0, 100_000_000)),
     ("voxel_leaf", double_range(0.0001, 1.0)),
     ("mls.search_radius", double_range(0.0001, 1.0)),
@@ -270,6 +271,11 @@ fn specs() -> Vec<ParamSpec> {
             "voxel_leaf",
             ParamValue::Double(d.voxel_leaf_m),
             "voxel grid of the model after each merge, m",
+        ),
+        ParamSpec::new(
+            "register_min_height_share",
+            ParamValue::Double(d.register_min_height_share),
+            "sequence: each view is registered by its points higher than this share of its highest point (the legs, which move against the trunk, out); the whole view is merged (0: every point)",
         ),
         ParamSpec::new(
             "mls.search_radius",
@@ -410,6 +416,7 @@ fn build_sequence(p: &Params) -> Result<Stitcher, ParamError> {
             search_radius_m: p.f64("mls.search_radius")?,
             polynomial_order: p.usize("mls.polynomial_order")?,
         },
+        register_min_height_share: p.f64("register_min_height_share")?,
     };
     let stitcher = SequenceStitcher::new(params).map_err(|e| ParamError::Invalid {
         name: "icp".into(),

@@ -28,6 +28,7 @@ use std::collections::VecDeque;
 /// | `min_view_points` | 200 | a view with fewer points means the animal left: the model is finished |
 /// | `voxel_leaf_m` | 0.01 | voxel grid of the model after each merge, m |
 /// | `mls` | [`MlsParams::default`] | smoothing of the finished model |
+/// | `register_min_height_share` | 0.55 | each view is registered by its points (and onto the model's) higher than this share of their highest point (the ground frame's z): the legs, which move against the trunk as the animal walks (stance feet stay on the floor), out; the whole view is merged. 0: every point |
 #[derive(Debug, Clone, PartialEq)]
 pub struct SequenceParams {
     pub icp: IcpParams,
@@ -35,6 +36,7 @@ pub struct SequenceParams {
     pub min_view_points: usize,
     pub voxel_leaf_m: f64,
     pub mls: MlsParams,
+    pub register_min_height_share: f64,
 }
 
 impl Default for SequenceParams {
@@ -48,8 +50,24 @@ impl Default for SequenceParams {
             min_view_points: 200,
             voxel_leaf_m: 0.01,
             mls: MlsParams::default(),
+            register_min_height_share: 0.55,
         }
     }
+}
+
+/// The points of `points` (finite) at least `share` of their highest point's z high
+/// (all of them for `share` 0 or when the highest point is not above the floor).
+fn upper(points: &[[f32; 3]], share: f64) -> Vec<[f32; 3]> {
+    let finite = points.iter().filter(|p| p.iter().all(|v| v.is_finite()));
+    let top = finite
+        .clone()
+        .map(|p| p[2])
+        .fold(f32::NEG_INFINITY, f32::max);
+    if share <= 0.0 || !(top > 0.0) {
+        return finite.copied().collect();
+    }
+    let min_z = (share * f64::from(top)) as f32;
+    finite.filter(|p| p[2] >= min_z).copied().collect()
 }
 
 /// What one view did to the model.
@@ -128,6 +146,14 @@ pub(crate) fn thin(points: Vec<[f32; 3]>, leaf_m: f64) -> Result<Vec<[f32; 3]>, 
 impl SequenceStitcher {
     pub fn new(params: SequenceParams) -> Result<SequenceStitcher, StitchError> {
         params.icp.validate()?;
+        let share = params.register_min_height_share;
+        if !(share.is_finite() && (0.0..1.0).contains(&share)) {
+            return Err(StitchError::Register(RegisterError::BadParameter {
+                name: "register_min_height_share",
+                reason: "must be in [0, 1)",
+                value: share,
+            }));
+        }
         Ok(SequenceStitcher {
             params,
             model: Vec::new(),
@@ -173,8 +199,9 @@ impl SequenceStitcher {
             2 => last * self.history[0].inverse() * last,
             _ => last,
         };
-        let target = Target::new(&self.model, &self.params.icp)?;
-        match register_to(points, &target, &guess, &self.params.icp) {
+        let share = self.params.register_min_height_share;
+        let target = Target::new(&upper(&self.model, share), &self.params.icp)?;
+        match register_to(&upper(points, share), &target, &guess, &self.params.icp) {
             Err(e) => {
                 self.skipped += 1;
                 Ok((ViewOutcome::Skipped(e), None))
