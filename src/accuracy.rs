@@ -726,3 +726,195 @@ pub fn stats(outcomes: &[Outcome]) -> Vec<DimStats> {
     }
     out
 }
+
+/// The pose errors `rig` mode's refinement starts from: every camera after the first
+/// (the reference) has its `barn_from_camera` premultiplied by a rigid error of
+/// `translation_m` along, and `rotation_deg` about, directions drawn from the case's
+/// seed (rotation about the barn origin, the middle of the race: extrinsics that are
+/// off by a bump of the frame, as `tests/scan_refine.rs` perturbs its rig).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseError {
+    pub translation_m: f64,
+    pub rotation_deg: f64,
+}
+
+impl Default for PoseError {
+    /// 1.5 cm and 1 degree.
+    fn default() -> Self {
+        PoseError {
+            translation_m: 0.015,
+            rotation_deg: 1.0,
+        }
+    }
+}
+
+impl PoseError {
+    /// The error of camera `k` of `case` (a unit direction and axis from the seed).
+    pub fn draw(&self, case: &Case, k: usize) -> nalgebra::Isometry3<f64> {
+        let mut rng = SplitMix64::new(mix(case.noise_seed, 0x9e5e + k as u64));
+        let mut unit = || loop {
+            let v = Vec3::new(rng.gaussian(), rng.gaussian(), rng.gaussian());
+            if v.norm() > 1e-6 {
+                return v.normalize();
+            }
+        };
+        let t = unit() * self.translation_m;
+        let axis = unit();
+        nalgebra::Isometry3::new(t, axis * self.rotation_deg.to_radians())
+    }
+}
+
+/// A finished `rig` case with ICP refinement: the three cameras' filtered views moved
+/// into the barn by perturbed poses ([`PoseError`]), refined jointly by ICP
+/// ([`crate::register::rig::refine_views`], floor included), merged, segmented and
+/// measured; and, to compare, the same views merged by the true poses and by the
+/// perturbed ones as given.
+#[derive(Debug, Clone)]
+pub struct RigOutcome {
+    /// Measured on the refined merge.
+    pub outcome: Outcome,
+    /// The animal cluster of the refined merge, by the true poses and by the perturbed
+    /// poses unrefined, against the true surface.
+    pub surface: SurfaceStats,
+    pub surface_known: SurfaceStats,
+    pub surface_given: SurfaceStats,
+    /// Per camera after the first: the pose error left after refinement (m, degrees:
+    /// `correction * error` against the identity), or why the view was left out.
+    pub residuals: Vec<Result<(f64, f64), String>>,
+    /// Per camera after the first: the error it started from (m, degrees).
+    pub errors: Vec<(f64, f64)>,
+    /// Time of the refinement alone, milliseconds.
+    pub refine_ms: f64,
+}
+
+/// The animal cluster of a barn-frame rig merge (the ground constrained to the barn's
+/// up axis: the poses put the floor there).
+fn rig_animal(merged: Vec<[f32; 3]>) -> Result<Vec<[f32; 3]>, String> {
+    let input = Cloud::new(merged).with_header("barn", 0);
+    let mut p = SegmentParams::default();
+    p.ground.constraint = AxisConstraint::Along {
+        axis: [0.0, 0.0, 1.0],
+        eps_rad: 10f64.to_radians(),
+    };
+    let seg = segment(&input, &p).map_err(|e| e.to_string())?;
+    Ok(seg
+        .clusters
+        .first()
+        .ok_or("no cluster")?
+        .iter()
+        .map(|&i| input.points()[i])
+        .collect())
+}
+
+/// Renders the rig's views of `case`, perturbs every camera's pose after the first by
+/// `error`, refines the poses by ICP and measures the merge (see [`RigOutcome`]).
+pub fn run_rig_refined(
+    case: &Case,
+    error: &PoseError,
+    params: &MeasureParams,
+    range: &RangeSetup,
+) -> Result<RigOutcome, String> {
+    use crate::register::rig::refine_views;
+    use crate::register::IcpParams;
+    use nalgebra::Point3;
+    let poses = cameras(Mode::Rig, case.dims.withers_height);
+    let mut scene = Scene::new();
+    scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
+    let body = add_styled_animal(
+        &mut scene,
+        case.species,
+        &case.dims,
+        &case.style,
+        &case.placement,
+    );
+    let truth = truth::measure(&scene, &body).map_err(|e| e.to_string())?;
+    let shapes: Vec<Shape> = body
+        .parts
+        .iter()
+        .map(|&k| scene.objects()[k].shape.clone())
+        .collect();
+    let renderer = Renderer::new(CameraModel::o3d303());
+    let mut sensor = SensorModel::default();
+    if let Some(scale) = range.range_scale {
+        sensor.range_scale = scale;
+    }
+    let mut known: Vec<Vec<[f32; 3]>> = Vec::new();
+    let mut given: Vec<Vec<[f32; 3]>> = Vec::new();
+    let mut errors = Vec::new();
+    let mut drawn = Vec::new();
+    for (k, pose) in poses.iter().enumerate() {
+        let raw = renderer
+            .render(&scene, pose, &sensor, mix(case.noise_seed, k as u64))
+            .into_cloud()
+            .map_err(|e| e.to_string())?;
+        let max_range =
+            (pose.position.y.abs().max(pose.position.z) + 0.6 * case.dims.withers_height) as f32;
+        let mut stages = chain(max_range);
+        if let Some(c) = &range.correction {
+            stages.stages.insert(0, Stage::RangeCorrection(c.clone()));
+        }
+        let filtered = stages.apply(&raw).map_err(|e| e.to_string())?;
+        let in_barn = to_barn(&filtered, pose);
+        let e = if k == 0 {
+            nalgebra::Isometry3::identity()
+        } else {
+            error.draw(case, k)
+        };
+        if k > 0 {
+            errors.push((e.translation.vector.norm(), e.rotation.angle().to_degrees()));
+        }
+        drawn.push(e);
+        given.push(
+            in_barn
+                .iter()
+                .map(|p| {
+                    let q = e * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                    [q.x as f32, q.y as f32, q.z as f32]
+                })
+                .collect(),
+        );
+        known.push(in_barn);
+    }
+    let t0 = Instant::now();
+    // As `scan --refine`: 5 cm and 3 degrees at most.
+    let (merged, corrections) = refine_views(&given, &IcpParams::default(), Some((0.05, 3.0)))
+        .map_err(|e| e.to_string())?;
+    let refine_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let residuals = corrections
+        .iter()
+        .zip(drawn.iter().skip(1))
+        .map(|(c, e)| match c {
+            Ok(c) => {
+                let r = c * e;
+                Ok((r.translation.vector.norm(), r.rotation.angle().to_degrees()))
+            }
+            Err(why) => Err(why.to_string()),
+        })
+        .collect();
+    let stats_of = |points: Vec<[f32; 3]>| -> Result<(Vec<[f32; 3]>, SurfaceStats), String> {
+        let animal = rig_animal(points)?;
+        let s = surface_distance_stats(&animal, &shapes).ok_or("the animal cluster is empty")?;
+        Ok((animal, s))
+    };
+    let (animal, surface) = stats_of(merged)?;
+    let (_, surface_known) = stats_of(known.concat())?;
+    let (_, surface_given) = stats_of(given.concat())?;
+    let t0 = Instant::now();
+    let measured = measure(&animal, case.species, params).map_err(|e| e.to_string());
+    let measure_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(RigOutcome {
+        outcome: Outcome {
+            case: case.clone(),
+            truth,
+            measured,
+            animal,
+            measure_ms,
+        },
+        surface,
+        surface_known,
+        surface_given,
+        residuals,
+        errors,
+        refine_ms,
+    })
+}

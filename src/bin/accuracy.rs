@@ -8,7 +8,10 @@
 //! bias, how many animals it was not measured on, and the measurement time per animal.
 //! `--mode sequence` (the animal walks past one side camera, `--frames N` views
 //! stitched by ICP) adds the stitched model's RMS and 95th-percentile distance to the
-//! true surface.
+//! true surface. `--mode rig` perturbs the poses of the cameras after the first
+//! (`--pose-error M,DEG`, default 0.015,1), refines them by ICP and measures the refined
+//! merge; it adds the pose error left and the merged animal's distance to the true
+//! surface with the true poses, the perturbed ones and the refined ones.
 
 use livestock_perception::accuracy::{self, stats, Mode, Outcome, RangeSetup};
 use livestock_perception::camera::barn::Trunk;
@@ -30,9 +33,10 @@ struct Options {
     params: MeasureParams,
     frames: usize,
     rate_hz: f64,
+    pose_error: accuracy::PoseError,
 }
 
-const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
+const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ] [--pose-error M,DEG]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --pose-error M,DEG  rig: the cameras after the first are this far (m) and turned (degrees) off their true poses before ICP refines them (default 0.015,1)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it";
 
 fn options() -> Result<Options, String> {
     let cl = args::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
@@ -48,6 +52,7 @@ fn options() -> Result<Options, String> {
         params: MeasureParams::default(),
         frames: 15,
         rate_hz: 25.0,
+        pose_error: accuracy::PoseError::default(),
     };
     let mut it = cl.args.into_iter();
     while let Some(a) = it.next() {
@@ -85,6 +90,23 @@ fn options() -> Result<Options, String> {
                     .filter(|f: &f64| f.is_finite() && *f > 0.0)
                     .ok_or(format!("--range-scale: '{v}' is not a positive number"))?;
                 o.range.range_scale = Some(f);
+            }
+            "--pose-error" => {
+                let v = value("M,DEG")?;
+                let parts: Vec<f64> = v
+                    .split(',')
+                    .map(|x| x.trim().parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| format!("--pose-error: '{v}' is not two numbers M,DEG"))?;
+                match parts[..] {
+                    [m, deg] if m.is_finite() && m >= 0.0 && deg.is_finite() && deg >= 0.0 => {
+                        o.pose_error = accuracy::PoseError {
+                            translation_m: m,
+                            rotation_deg: deg,
+                        }
+                    }
+                    _ => return Err(format!("--pose-error: '{v}' is not two numbers M,DEG >= 0")),
+                }
             }
             "--calibrate" => o.calibrate = true,
             "--trunk" => {
@@ -135,6 +157,7 @@ fn main() -> ExitCode {
     }
     let mut outcomes: Vec<Outcome> = Vec::new();
     let mut surfaces: Vec<accuracy::SequenceOutcome> = Vec::new();
+    let mut rigs: Vec<accuracy::RigOutcome> = Vec::new();
     for (species, n) in [(Species::Cattle, o.cattle), (Species::Sheep, o.sheep)] {
         for i in 0..n {
             let case = accuracy::case_of(species, o.trunk, o.seed, i);
@@ -161,6 +184,15 @@ fn main() -> ExitCode {
                         );
                     }
                     surfaces.push(s);
+                    out
+                })
+            } else if o.mode == Mode::Rig {
+                accuracy::run_rig_refined(&case, &o.pose_error, &o.params, &o.range).map(|r| {
+                    if o.verbose {
+                        println!("{species} {i}: {}", rig_line(&r));
+                    }
+                    let out = r.outcome.clone();
+                    rigs.push(r);
                     out
                 })
             } else {
@@ -258,6 +290,9 @@ fn main() -> ExitCode {
             o.frames
         );
     }
+    if !rigs.is_empty() {
+        print_rig_summary(&rigs, &o.pose_error);
+    }
     let mut ms: Vec<f64> = outcomes.iter().map(|x| x.measure_ms).collect();
     ms.sort_by(f64::total_cmp);
     let failed = outcomes.iter().filter(|x| x.measured.is_err()).count();
@@ -269,6 +304,98 @@ fn main() -> ExitCode {
         outcomes.len()
     );
     ExitCode::SUCCESS
+}
+
+/// One rig case: the pose errors before and after refinement, the surface distances.
+fn rig_line(r: &accuracy::RigOutcome) -> String {
+    let poses: Vec<String> = r
+        .errors
+        .iter()
+        .zip(&r.residuals)
+        .enumerate()
+        .map(|(k, ((m, deg), left))| match left {
+            Ok((lm, ldeg)) => format!(
+                "camera {}: {:.1} mm {deg:.2} deg -> {:.1} mm {ldeg:.3} deg",
+                k + 1,
+                m * 1e3,
+                lm * 1e3
+            ),
+            Err(why) => format!(
+                "camera {}: {:.1} mm {deg:.2} deg, left out ({why})",
+                k + 1,
+                m * 1e3
+            ),
+        })
+        .collect();
+    format!(
+        "{}; animal to the true surface RMS/p95 mm: true poses {:.1}/{:.1}, as given {:.1}/{:.1}, refined {:.1}/{:.1}; refinement {:.0} ms",
+        poses.join(", "),
+        r.surface_known.rms_m * 1e3,
+        r.surface_known.p95_m * 1e3,
+        r.surface_given.rms_m * 1e3,
+        r.surface_given.p95_m * 1e3,
+        r.surface.rms_m * 1e3,
+        r.surface.p95_m * 1e3,
+        r.refine_ms
+    )
+}
+
+/// The rig's refinement over all cases: pose errors left, surface distances.
+fn print_rig_summary(rigs: &[accuracy::RigOutcome], error: &accuracy::PoseError) {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let max = |v: &[f64]| v.iter().copied().fold(f64::NAN, f64::max);
+    let left: Vec<(f64, f64)> = rigs
+        .iter()
+        .flat_map(|r| r.residuals.iter().filter_map(|x| x.as_ref().ok().copied()))
+        .collect();
+    let out = rigs
+        .iter()
+        .flat_map(|r| r.residuals.iter().filter(|x| x.is_err()))
+        .count();
+    let lm: Vec<f64> = left.iter().map(|x| x.0 * 1e3).collect();
+    let ld: Vec<f64> = left.iter().map(|x| x.1).collect();
+    println!(
+        "
+poses after the first perturbed by {:.1} mm and {:.2} degrees, refined by ICP: left {:.1} mm mean, {:.1} max; {:.3} degrees mean, {:.3} max; {out} views left out",
+        error.translation_m * 1e3,
+        error.rotation_deg,
+        mean(&lm),
+        max(&lm),
+        mean(&ld),
+        max(&ld)
+    );
+    println!(
+        "
+merged animal to the true surface (mm, over {} animals)",
+        rigs.len()
+    );
+    println!("| poses | RMS mean | RMS max | p95 mean | p95 max |");
+    println!("|---|---:|---:|---:|---:|");
+    for (name, pick) in [
+        ("true", 0usize),
+        ("perturbed, as given", 1),
+        ("perturbed, refined by ICP", 2),
+    ] {
+        let s: Vec<&accuracy::SurfaceStats> = rigs
+            .iter()
+            .map(|r| [&r.surface_known, &r.surface_given, &r.surface][pick])
+            .collect();
+        let rms: Vec<f64> = s.iter().map(|x| x.rms_m * 1e3).collect();
+        let p95: Vec<f64> = s.iter().map(|x| x.p95_m * 1e3).collect();
+        println!(
+            "| {name} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            mean(&rms),
+            max(&rms),
+            mean(&p95),
+            max(&p95)
+        );
+    }
+    let mut ms: Vec<f64> = rigs.iter().map(|r| r.refine_ms).collect();
+    ms.sort_by(f64::total_cmp);
+    println!(
+        "refinement median {:.0} ms per animal (three views)",
+        ms[ms.len() / 2]
+    );
 }
 
 fn print_case(i: u64, o: &Outcome) {
