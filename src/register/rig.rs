@@ -6,7 +6,8 @@
 //! `/tf_static` or an [`Extrinsics`] YAML file), pairs the clouds by stamp
 //! ([`ApproximateSync`]), and stitches each complete set: every view moved into the
 //! world by its extrinsics, cropped to a world box (keep the floor: it holds the views
-//! together), refined by ICP onto the views before it ([`refine_views`]), merged, cut
+//! together), refined by ICP (floor onto floor, then jointly onto each other:
+//! [`refine_views`]), merged, cut
 //! below a height (the floor out), thinned by a voxel grid and smoothed by moving least
 //! squares. A view whose registration fails, or whose correction is larger than the
 //! extrinsics can be off, is reported and left out of the model.

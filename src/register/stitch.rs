@@ -1,8 +1,9 @@
 //! The stitcher's transport-free parts: partial views registered into one model.
 //!
 //! - [`SequenceStitcher`]: consecutive views of one walking animal, each registered
-//!   frame-to-model onto the growing model (initial guess: the previous view's transform
-//!   extrapolated at constant velocity), merged, thinned by a voxel grid; the model is
+//!   frame-to-model onto the growing model by its upper part (the legs, which move
+//!   against the trunk, out; initial guess: the previous view's transform extrapolated
+//!   at constant velocity), merged whole, thinned by a voxel grid; the model is
 //!   finished (smoothed by [`moving_least_squares`]) after `views` views or when the
 //!   animal leaves (a view with fewer than `min_view_points` points).
 //! - [`ApproximateSync`]: pairs the latest messages of N streams whose stamps lie within
