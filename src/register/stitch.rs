@@ -64,7 +64,7 @@ fn upper(points: &[[f32; 3]], share: f64) -> Vec<[f32; 3]> {
         .clone()
         .map(|p| p[2])
         .fold(f32::NEG_INFINITY, f32::max);
-    if share <= 0.0 || !(top > 0.0) {
+    if share <= 0.0 || !top.is_finite() || top <= 0.0 {
         return finite.copied().collect();
     }
     let min_z = (share * f64::from(top)) as f32;
