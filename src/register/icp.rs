@@ -497,12 +497,12 @@ fn solve_observable(
         None => DMatrix::identity(6, 6),
         Some(up) => {
             let up = up.normalize();
-            let helper = if up.x.abs() < 0.9 {
+            let other = if up.x.abs() < 0.9 {
                 Vector3::x()
             } else {
                 Vector3::y()
             };
-            let u1 = up.cross(&helper).normalize();
+            let u1 = up.cross(&other).normalize();
             let u2 = up.cross(&u1);
             let mut m = DMatrix::zeros(6, 3);
             for i in 0..3 {
