@@ -23,10 +23,10 @@
 //! the order: a triangle proposed by more of its three corners wins, and the result is
 //! deterministic. Exact duplicate points are merged first (the first one is kept).
 
+use super::neighbours::{NeighbourGrid, GUESS_IN_D1};
 use super::stitch::{stitch, Candidate};
 use super::{v3, Mesh, MeshError};
 use crate::camera::shapes::Vec3;
-use crate::spatial::PointTree;
 
 /// PCL's `GreedyProjectionTriangulation` parameters.
 ///
@@ -197,9 +197,12 @@ pub(crate) fn angles(a: &Vec3, b: &Vec3, c: &Vec3) -> [f64; 3] {
     [ang(a, b, c), ang(b, c, a), ang(c, a, b)]
 }
 
-/// The triangle's smallest and largest angles, radians (as [`angles`] gives them, with
-/// two arc cosines instead of three: the angle falls as its cosine rises).
-fn angle_range(a: &Vec3, b: &Vec3, c: &Vec3) -> (f64, f64) {
+/// The triangle's smallest angle, radians, when its angles are within `[min, max]`
+/// (and the smallest is above 0), else None: the same decision as taking both angles'
+/// arc cosines (as [`angles`] gives them) and comparing, with one arc cosine, as the
+/// angle falls as its cosine rises. `cos_max` is `max.cos()`; a cosine within 1e-9 of
+/// it is decided on the angle itself.
+fn angle_within(a: &Vec3, b: &Vec3, c: &Vec3, min: f64, max: f64, cos_max: f64) -> Option<f64> {
     let cos = |p: &Vec3, q: &Vec3, r: &Vec3| {
         let (u, v) = (q - p, r - p);
         let d = u.norm() * v.norm();
@@ -215,7 +218,12 @@ fn angle_range(a: &Vec3, b: &Vec3, c: &Vec3) -> (f64, f64) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
             (lo.min(x), hi.max(x))
         });
-    (hi.acos(), lo.acos())
+    // The largest angle, acos(lo), above max.
+    if lo < cos_max - 1e-9 || (lo <= cos_max + 1e-9 && lo.acos() > max) {
+        return None;
+    }
+    let smallest = hi.acos();
+    (smallest >= min && smallest > 0.0).then_some(smallest)
 }
 
 /// Triangulates `points` (with one normal each) by greedy projection.
@@ -231,36 +239,42 @@ pub fn greedy_projection(
     let (index, normal) = usable_points(points, Some(normals))?;
     let pts: Vec<[f32; 3]> = index.iter().map(|&i| points[i as usize]).collect();
     let pos: Vec<Vec3> = pts.iter().map(|p| v3(*p)).collect();
-    let tree = PointTree::new(&pts);
+    let grid = NeighbourGrid::new(&pts, params.search_radius_m, params.mu);
     let r_sq = params.search_radius_m * params.search_radius_m;
     let mu_sq = params.mu * params.mu;
     let cos_surface = params.max_surface_angle_rad.cos();
+    let cos_max = params.max_angle_rad.cos();
     let mut candidates: Vec<Candidate> = Vec::with_capacity(pts.len() * 6);
     let mut local: Vec<u32> = Vec::with_capacity(params.max_nearest_neighbors);
     let mut uv: Vec<[f64; 2]> = Vec::with_capacity(params.max_nearest_neighbors);
     let mut scratch = StarScratch::default();
     let mut star: Vec<(u32, u32)> = Vec::new();
+    let mut gathered: Vec<u64> = Vec::new();
+    let mut guess = grid.first_guess;
+    let mut within: Vec<(u32, f32)> = Vec::with_capacity(params.max_nearest_neighbors);
     for i in 0..pts.len() {
         let p = &pos[i];
         let n = &normal[i];
-        let near = tree.nearest_k(&pts[i], 2);
-        let Some(&(_, d1_sq)) = near.iter().find(|(j, _)| *j != i) else {
-            continue;
-        };
-        let thr_sq = r_sq.min(mu_sq * d1_sq as f64);
-        // The radius in f32 rounded up, so no point at the threshold is lost to rounding.
-        let within = tree.within_radius(&pts[i], (thr_sq.sqrt() * (1.0 + 1e-6)) as f32);
+        match grid.neighbourhood(
+            i,
+            r_sq,
+            mu_sq,
+            params.max_nearest_neighbors,
+            guess,
+            &mut gathered,
+            &mut within,
+        ) {
+            Some(d1) => guess = d1 * GUESS_IN_D1,
+            None => continue,
+        }
         local.clear();
-        for &(j, d_sq) in within.iter().take(params.max_nearest_neighbors) {
-            if j == i || d_sq as f64 > thr_sq {
-                continue;
-            }
-            let mut c = n.dot(&normal[j]);
+        for &(j, _) in &within {
+            let mut c = n.dot(&normal[j as usize]);
             if !params.normal_consistency {
                 c = c.abs();
             }
             if c >= cos_surface {
-                local.push(j as u32);
+                local.push(j);
             }
         }
         if local.len() < 2 {
@@ -281,10 +295,16 @@ pub fn greedy_projection(
             if (pos[jb] - pos[jc]).norm_squared() > r_sq {
                 continue;
             }
-            let (lo, hi) = angle_range(p, &pos[jb], &pos[jc]);
-            if lo < params.min_angle_rad || hi > params.max_angle_rad || lo <= 0.0 {
+            let Some(lo) = angle_within(
+                p,
+                &pos[jb],
+                &pos[jc],
+                params.min_angle_rad,
+                params.max_angle_rad,
+                cos_max,
+            ) else {
                 continue;
-            }
+            };
             candidates.push(Candidate {
                 tri: [i as u32, jb as u32, jc as u32],
                 min_angle: lo as f32,
@@ -345,6 +365,35 @@ pub(crate) fn delaunay_star(uv: &[[f64; 2]], scratch: &mut StarScratch, out: &mu
     }
     if inv.len() < 3 {
         return;
+    }
+    // Points strictly inside the quadrilateral of the extreme points (least and most x,
+    // least and most y) are strictly inside the hull: left out before sorting.
+    if inv.len() > 8 {
+        let (mut xl, mut xh, mut yl, mut yh) = (inv[0].0, inv[0].0, inv[0].0, inv[0].0);
+        for (w, _) in inv.iter() {
+            if w[0] < xl[0] {
+                xl = *w;
+            }
+            if w[0] > xh[0] {
+                xh = *w;
+            }
+            if w[1] < yl[1] {
+                yl = *w;
+            }
+            if w[1] > yh[1] {
+                yh = *w;
+            }
+        }
+        let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+            (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+        };
+        // Counter-clockwise: least y, most x, most y, least x.
+        inv.retain(|(w, _)| {
+            !(cross(yl, xh, *w) > 0.0
+                && cross(xh, yh, *w) > 0.0
+                && cross(yh, xl, *w) > 0.0
+                && cross(xl, yl, *w) > 0.0)
+        });
     }
     inv.sort_unstable_by(|a, b| {
         a.0[0]

@@ -130,10 +130,17 @@ fn piece_sizes(mesh: &Mesh) -> Vec<usize> {
 fn simple_loops(lp: &[u32]) -> Vec<Vec<u32>> {
     let mut out = Vec::new();
     let mut stack: Vec<u32> = Vec::with_capacity(lp.len());
+    // Each stacked vertex's place in the stack (a vertex is stacked at most once).
+    let mut at: EdgeMap<usize> = EdgeMap::default();
     for &v in lp {
-        if let Some(at) = stack.iter().position(|&w| w == v) {
-            out.push(stack.split_off(at));
+        if let Some(&k) = at.get(&u64::from(v)) {
+            let part = stack.split_off(k);
+            for w in &part {
+                at.remove(&u64::from(*w));
+            }
+            out.push(part);
         }
+        at.insert(u64::from(v), stack.len());
         stack.push(v);
     }
     out.push(stack);

@@ -31,6 +31,7 @@
 pub mod delaunay25;
 pub mod gp3;
 pub mod holes;
+mod neighbours;
 pub mod quality;
 pub mod ros;
 pub mod stitch;

@@ -140,33 +140,68 @@ impl Builder<'_> {
 
 /// Merges, selects and orients the proposals (see the module documentation).
 pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) -> Vec<[u32; 3]> {
-    let sorted = |t: &[u32; 3]| {
-        let mut s = *t;
-        s.sort_unstable();
-        s
-    };
-    // Each proposal's key computed once; ties (one triangle from several corners) in
-    // the order of the corners, so the first orientation kept does not depend on the
-    // sort.
-    let mut keyed: Vec<(u128, [u32; 3], f32)> = cands
-        .drain(..)
-        .map(|c| (face_key(&c.tri), c.tri, c.min_angle))
-        .collect();
-    keyed.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(&b.1)));
-    // (votes, best smallest angle, sorted key, oriented triangle)
-    let mut groups: Vec<(u32, f32, [u32; 3], [u32; 3])> = Vec::new();
-    for &(_, tri, min_angle) in &keyed {
-        let c = Candidate { tri, min_angle };
-        let key = sorted(&c.tri);
-        match groups.last_mut() {
-            Some(g) if g.2 == key => {
-                g.0 += 1;
-                g.1 = g.1.max(c.min_angle);
-            }
-            _ => groups.push((1, c.min_angle, key, c.tri)),
-        }
+    // The proposals by proposer (`tri[0]`; the mesher pushes them in that order).
+    if !cands.is_sorted_by_key(|c| c.tri[0]) {
+        cands.sort_by_key(|c| c.tri[0]);
     }
-    groups.sort_unstable_by(|x, y| y.0.cmp(&x.0).then(y.1.total_cmp(&x.1)).then(x.2.cmp(&y.2)));
+    let n = pos.len();
+    let mut start = vec![0u32; n + 1];
+    for c in &cands {
+        start[c.tri[0] as usize + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    // Does corner `x` propose the triangle on {x, y, z}?
+    let proposes = |x: u32, y: u32, z: u32| {
+        let (s, e) = (start[x as usize] as usize, start[x as usize + 1] as usize);
+        cands[s..e]
+            .iter()
+            .any(|c| (c.tri[1] == y && c.tri[2] == z) || (c.tri[1] == z && c.tri[2] == y))
+    };
+    // One group per triangle, kept from its lowest-numbered proposer (whose orientation
+    // is the one a sort by corners would see first): (votes, best smallest angle, sorted
+    // corners, oriented triangle). The smallest angle is the same from every corner.
+    let mut groups: Vec<(u32, f32, [u32; 3], [u32; 3])> = Vec::with_capacity(cands.len() / 2);
+    for c in &cands {
+        let [a, b, d] = c.tri;
+        let by_b = proposes(b, a, d);
+        let by_d = proposes(d, a, b);
+        if (by_b && b < a) || (by_d && d < a) {
+            continue;
+        }
+        let mut key = c.tri;
+        key.sort_unstable();
+        groups.push((
+            1 + u32::from(by_b) + u32::from(by_d),
+            c.min_angle,
+            key,
+            c.tri,
+        ));
+    }
+    // Most votes first, then the best smallest angle, then by corners: sorted on a packed
+    // key (votes and the angle's bits, inverted so larger comes first; the angle is >= 0),
+    // the rare runs of equal keys then by corners.
+    let mut order: Vec<(u64, u32)> = groups
+        .iter()
+        .enumerate()
+        .map(|(k, g)| {
+            let primary = (u64::from(3u32.saturating_sub(g.0).min(3)) << 32)
+                | u64::from(!g.1.max(0.0).to_bits());
+            (primary, k as u32)
+        })
+        .collect();
+    order.sort_unstable();
+    let mut run = 0;
+    while run < order.len() {
+        let end = run + order[run..].partition_point(|o| o.0 == order[run].0);
+        if end - run > 1 {
+            order[run..end].sort_unstable_by_key(|o| groups[o.1 as usize].2);
+        }
+        run = end;
+    }
+    let groups: Vec<(u32, f32, [u32; 3], [u32; 3])> =
+        order.iter().map(|o| groups[o.1 as usize]).collect();
     let mut b = Builder {
         pos,
         tris: Vec::with_capacity(groups.len()),

@@ -1,0 +1,373 @@
+//! The greedy projection's neighbourhoods by PCL's rule, from a hashed uniform grid: a
+//! point's neighbours are its `max_nearest_neighbors` nearest points (itself counted, as
+//! PCL's k-nearest search returns it) of those within `min(search_radius, mu * d1)`,
+//! `d1` the distance to its nearest other point.
+//!
+//! The cells are cubes of about `mu` point spacings (the spacing estimated from how many
+//! points share a search-radius cell; at most the search radius). A point's nearest
+//! neighbour is sought in the cells meeting a cube around it of 1.5 times the previous
+//! point's `d1` (clouds come in scan order, so points near in index are mostly near in
+//! space); the nearest found is certain once it lies within the cube, as every point
+//! outside is farther, else the cube doubles, up to the search radius. The neighbours
+//! then come from the cells meeting the cube of the threshold radius (the first cube's
+//! points reused when it is wide enough and not more than twice too wide). Cells are
+//! hashed into two buckets per point (a bounding box may be large and mostly empty);
+//! each point keeps its cell's key, so another cell's points in the same bucket are
+//! skipped. Distances are squared, in `f32`, summed x, y, z in that order as the kd-tree
+//! computes them, so every threshold decides as the kd-tree's search did; ties in
+//! distance go by index.
+
+/// Cells of one grid over the points, each point stored in bucket order with its cell.
+pub(crate) struct NeighbourGrid {
+    cell: f64,
+    origin: [f64; 3],
+    /// 64 - log2(buckets) (buckets are a power of two).
+    shift: u32,
+    /// Bucket b's points are `start[b]..start[b + 1]` in `points`, `keys`, `ids`.
+    start: Vec<u32>,
+    points: Vec<[f32; 3]>,
+    keys: Vec<u64>,
+    ids: Vec<u32>,
+    /// The first point's nearest-neighbour search half-width, m (a cell).
+    pub(crate) first_guess: f64,
+    /// Each input point's place in `points`.
+    slot: Vec<u32>,
+}
+
+/// Most cells along one axis (the cell grows for clouds wider than this many cells, so
+/// the packed keys stay exact).
+const MAX_CELLS_PER_AXIS: f64 = (1u64 << 20) as f64;
+
+/// The half-width of the first cube searched for a point's nearest neighbour, in the
+/// previous point's nearest-neighbour distances (a wrong guess only costs time).
+pub(crate) const GUESS_IN_D1: f64 = 1.5;
+
+/// A margin for the f32 distances against the f64 cell geometry.
+const SAFE: f64 = 1.0 - 1e-5;
+
+fn pack(c: [i64; 3]) -> u64 {
+    ((c[0] as u64) << 42) | ((c[1] as u64) << 21) | (c[2] as u64)
+}
+
+/// The bucket of a cell: the high bits of a Fibonacci hash (`shift` = 64 - bucket bits).
+fn bucket_of(key: u64, shift: u32) -> usize {
+    (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> shift) as usize
+}
+
+fn dist_sq(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    x * x + y * y + z * z
+}
+
+impl NeighbourGrid {
+    /// The grid over `points` (all finite), cells of `mu` (at most 4) point spacings,
+    /// at most `radius` (> 0).
+    pub(crate) fn new(points: &[[f32; 3]], radius: f64, mu: f64) -> NeighbourGrid {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in points {
+            for a in 0..3 {
+                lo[a] = lo[a].min(f64::from(p[a]));
+                hi[a] = hi[a].max(f64::from(p[a]));
+            }
+        }
+        if points.is_empty() {
+            lo = [0.0; 3];
+            hi = [0.0; 3];
+        }
+        let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        let floor = extent / MAX_CELLS_PER_AXIS;
+        // Occupancy of radius-sized cells: on a surface about (radius / spacing)^2 points.
+        let coarse = radius.max(floor);
+        let mut keys: Vec<u64> = points
+            .iter()
+            .map(|p| pack(Self::coords(p, &lo, coarse)))
+            .collect();
+        keys.sort_unstable();
+        keys.dedup();
+        let occupancy = points.len() as f64 / keys.len().max(1) as f64;
+        let spacing = coarse / occupancy.max(1.0).sqrt();
+        let cell = (mu.min(4.0) * spacing)
+            .min(radius)
+            .max(floor)
+            .max(f64::MIN_POSITIVE);
+        let cells: Vec<[i64; 3]> = points.iter().map(|p| Self::coords(p, &lo, cell)).collect();
+        let buckets = (2 * points.len()).next_power_of_two().max(16);
+        let shift = 64 - buckets.trailing_zeros();
+        let mut start = vec![0u32; buckets + 1];
+        let bucket: Vec<u32> = cells
+            .iter()
+            .map(|c| bucket_of(pack(*c), shift) as u32)
+            .collect();
+        for &b in &bucket {
+            start[b as usize + 1] += 1;
+        }
+        for b in 0..buckets {
+            start[b + 1] += start[b];
+        }
+        let mut fill = start.clone();
+        let n = points.len();
+        let mut sorted_points = vec![[0f32; 3]; n];
+        let mut sorted_keys = vec![0u64; n];
+        let mut ids = vec![0u32; n];
+        let mut slot = vec![0u32; n];
+        for (i, &b) in bucket.iter().enumerate() {
+            let at = fill[b as usize] as usize;
+            fill[b as usize] += 1;
+            sorted_points[at] = points[i];
+            sorted_keys[at] = pack(cells[i]);
+            ids[at] = i as u32;
+            slot[i] = at as u32;
+        }
+        NeighbourGrid {
+            cell,
+            origin: lo,
+            shift,
+            start,
+            points: sorted_points,
+            keys: sorted_keys,
+            ids,
+            first_guess: cell,
+            slot,
+        }
+    }
+
+    fn coords(p: &[f32; 3], lo: &[f64; 3], cell: f64) -> [i64; 3] {
+        let c =
+            |a: usize| (((f64::from(p[a]) - lo[a]) / cell).floor() as i64).clamp(0, (1 << 21) - 1);
+        [c(0), c(1), c(2)]
+    }
+
+    /// Pushes `(d_sq bits << 32 | index)` for every point of the cells that meet the
+    /// cube of half-edge `reach` around `q` and are closer than `limit_sq` to `q`
+    /// (strictly). Every point within `reach` of `q` is among them.
+    fn gather(&self, q: &[f32; 3], reach: f64, limit_sq: f32, out: &mut Vec<u64>) {
+        let max = (1i64 << 21) - 1;
+        let range = |a: usize| {
+            let c = |v: f64| (((v - self.origin[a]) / self.cell).floor() as i64).clamp(0, max);
+            let v = f64::from(q[a]);
+            c(v - reach)..=c(v + reach)
+        };
+        for x in range(0) {
+            for y in range(1) {
+                for z in range(2) {
+                    let key = pack([x, y, z]);
+                    let b = bucket_of(key, self.shift);
+                    let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
+                    for k in s..e {
+                        if self.keys[k] != key {
+                            continue;
+                        }
+                        let d = dist_sq(q, &self.points[k]);
+                        if d < limit_sq {
+                            out.push((u64::from(d.to_bits()) << 32) | u64::from(self.ids[k]));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Point `i`'s neighbourhood by PCL's rule: of the points closer than
+    /// `min(radius, mu * d1)` (`r_sq` and `mu_sq` squared), the `max_nn` nearest
+    /// counting `i` itself (as PCL's k-nearest search does), nearest first, ties by
+    /// index, `i` left out; as (index, squared distance) in `out` (cleared first).
+    /// Returns `d1`, or None (and `out` empty) when `i` has no other point within
+    /// `radius`. `guess`: the half-width of the first cube searched for `d1`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn neighbourhood(
+        &self,
+        i: usize,
+        r_sq: f64,
+        mu_sq: f64,
+        max_nn: usize,
+        guess: f64,
+        scratch: &mut Vec<u64>,
+        out: &mut Vec<(u32, f32)>,
+    ) -> Option<f64> {
+        out.clear();
+        let q = &self.points[self.slot[i] as usize];
+        let radius = r_sq.sqrt();
+        let r_limit = {
+            let r = (radius * (1.0 + 1e-6)) as f32;
+            r * r
+        };
+        // A cube this wide holds every point within r_limit.
+        let full = radius * (1.0 + 1e-4);
+        let me = i as u64;
+        let nearest = |list: &[u64]| {
+            list.iter()
+                .filter(|&&v| v & 0xffff_ffff != me)
+                .map(|&v| f32::from_bits((v >> 32) as u32))
+                .fold(f32::INFINITY, f32::min)
+        };
+        // d1: certain once the nearest found is within the cube (the points outside it
+        // are farther), or when the cube holds every point within the radius.
+        let mut reach = guess.max(self.cell * 0.25).min(full);
+        let d1_sq = loop {
+            scratch.clear();
+            self.gather(q, reach, r_limit, scratch);
+            let best = nearest(scratch);
+            let inner = reach * SAFE;
+            if f64::from(best) <= inner * inner {
+                break Some(best);
+            }
+            if reach >= full {
+                break best.is_finite().then_some(best);
+            }
+            reach = (reach * 2.0).min(full);
+        };
+        let d1_sq = d1_sq?;
+        let thr_sq = r_sq.min(mu_sq * f64::from(d1_sq));
+        // The radius in f32 rounded up, so no point at the threshold is lost to rounding.
+        let rr = (thr_sq.sqrt() * (1.0 + 1e-6)) as f32;
+        let rr_sq = rr * rr;
+        if f64::from(rr) > reach * SAFE || f64::from(rr) * 2.0 < reach {
+            scratch.clear();
+            self.gather(q, f64::from(rr) * (1.0 + 1e-4), rr_sq, scratch);
+        } else {
+            scratch.retain(|&v| f32::from_bits((v >> 32) as u32) < rr_sq);
+        }
+        if scratch.len() > max_nn {
+            scratch.select_nth_unstable(max_nn - 1);
+            scratch.truncate(max_nn);
+        }
+        scratch.sort_unstable();
+        out.extend(scratch.iter().filter_map(|&v| {
+            let j = (v & 0xffff_ffff) as u32;
+            let d = f32::from_bits((v >> 32) as u32);
+            (j as usize != i && f64::from(d) <= thr_sq).then_some((j, d))
+        }));
+        Some(f64::from(d1_sq).sqrt())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// PCL's rule by brute force: (index, squared distance), nearest first, ties by
+    /// index, as the kd-tree's k-nearest and radius searches give it.
+    fn brute(points: &[[f32; 3]], i: usize, r: f64, mu: f64, max_nn: usize) -> Vec<(u32, f32)> {
+        let mut all: Vec<(f32, u32)> = (0..points.len())
+            .map(|j| (dist_sq(&points[i], &points[j]), j as u32))
+            .collect();
+        all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let Some(&(d1_sq, _)) = all.iter().find(|(_, j)| *j as usize != i) else {
+            return Vec::new();
+        };
+        let thr_sq = (r * r).min(mu * mu * f64::from(d1_sq));
+        let rr = (thr_sq.sqrt() * (1.0 + 1e-6)) as f32;
+        all.iter()
+            .filter(|(d, _)| *d < rr * rr)
+            .take(max_nn)
+            .filter(|(d, j)| *j as usize != i && f64::from(*d) <= thr_sq)
+            .map(|&(d, j)| (j, d))
+            .collect()
+    }
+
+    fn cloud(seed: u64) -> Vec<[f32; 3]> {
+        let mut state = seed;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut pts = Vec::new();
+        // A dense wavy sheet, a sparse one, a tight cluster and a few strays far out.
+        for _ in 0..1500 {
+            let (x, y) = (next() * 0.3, next() * 0.3);
+            pts.push([x as f32, y as f32, (0.02 * (20.0 * x).sin()) as f32]);
+        }
+        for _ in 0..300 {
+            let (x, y) = (next() * 0.6, next() * 0.6);
+            pts.push([x as f32, (y - 0.7) as f32, 0.1]);
+        }
+        for _ in 0..200 {
+            pts.push([0.5 + 0.001 * next() as f32, 0.5, 0.003 * next() as f32]);
+        }
+        for _ in 0..20 {
+            pts.push([next() as f32 * 40.0 - 20.0, next() as f32 * 3.0, -5.0]);
+        }
+        pts
+    }
+
+    #[test]
+    fn neighbourhoods_are_pcls_rule_by_brute_force() {
+        for (seed, r, mu, max_nn) in [
+            (1u64, 0.05, 2.5, 100usize),
+            (2, 0.02, 2.5, 100),
+            (3, 0.05, 2.5, 8),
+            (4, 0.2, 1.5, 30),
+            (5, 0.05, 0.5, 100),
+            (6, 0.5, 3.0, 3),
+        ] {
+            let pts = cloud(seed);
+            let grid = NeighbourGrid::new(&pts, r, mu);
+            let (mut scratch, mut out) = (Vec::new(), Vec::new());
+            // Guesses wrong both ways: tiny, the grid's, huge.
+            for (k, guess) in [1e-6, grid.first_guess, 10.0].into_iter().enumerate() {
+                for i in (k..pts.len()).step_by(3) {
+                    let d1 = grid.neighbourhood(
+                        i,
+                        r * r,
+                        mu * mu,
+                        max_nn,
+                        guess,
+                        &mut scratch,
+                        &mut out,
+                    );
+                    let want = brute(&pts, i, r, mu, max_nn);
+                    assert_eq!(out, want, "seed {seed} point {i} guess {guess}");
+                    let r_limit = (r * (1.0 + 1e-6)) as f32;
+                    let nearest = (0..pts.len())
+                        .filter(|&j| j != i)
+                        .map(|j| dist_sq(&pts[i], &pts[j]))
+                        .filter(|&d| d < r_limit * r_limit)
+                        .fold(None, |m: Option<f32>, d| Some(m.map_or(d, |m| m.min(d))));
+                    assert_eq!(
+                        d1,
+                        nearest.map(|d| f64::from(d).sqrt()),
+                        "seed {seed} point {i}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_clouds_are_fine() {
+        let (mut scratch, mut out) = (Vec::new(), Vec::new());
+        // Collinear, and two points far apart.
+        let line: Vec<[f32; 3]> = (0..50).map(|i| [i as f32 * 0.01, 0.0, 0.0]).collect();
+        let grid = NeighbourGrid::new(&line, 0.05, 2.5);
+        grid.neighbourhood(
+            10,
+            0.0025,
+            6.25,
+            100,
+            grid.first_guess,
+            &mut scratch,
+            &mut out,
+        );
+        let mut got: Vec<u32> = out.iter().map(|o| o.0).collect();
+        assert_eq!(out, brute(&line, 10, 0.05, 2.5, 100));
+        got.sort_unstable();
+        assert_eq!(got, vec![8, 9, 11, 12]);
+        let far = [[0.0, 0.0, 0.0], [1e6, 0.0, 0.0]];
+        let grid = NeighbourGrid::new(&far, 0.05, 2.5);
+        assert!(grid
+            .neighbourhood(
+                0,
+                0.0025,
+                6.25,
+                100,
+                grid.first_guess,
+                &mut scratch,
+                &mut out
+            )
+            .is_none());
+        assert!(out.is_empty());
+    }
+}
