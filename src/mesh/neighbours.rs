@@ -10,10 +10,12 @@
 //! space); the nearest found is certain once it lies within the cube, as every point
 //! outside is farther, else the cube doubles, up to the search radius. The neighbours
 //! then come from the cells meeting the cube of the threshold radius (the first cube's
-//! points reused when it is wide enough and not more than twice too wide). Cells are
-//! hashed into two buckets per point (a bounding box may be large and mostly empty);
-//! each point keeps its cell's key, so another cell's points in the same bucket are
-//! skipped. Distances are squared, in `f32`, summed x, y, z in that order as the kd-tree
+//! points reused when it is wide enough and not more than twice too wide). A cell's
+//! points lie together, the cells in the order of their place in the bounding box (z
+//! fastest, so neighbouring cells are near in memory) when the box has at most four
+//! cells per point, else hashed into two buckets per point (a box mostly empty, as a
+//! few stray points far out make it); each point keeps its cell's key, so another
+//! cell's points in the same bucket are skipped. Distances are squared, in `f32`, summed x, y, z in that order as the kd-tree
 //! computes them, so every threshold decides as the kd-tree's search did; ties in
 //! distance go by index.
 
@@ -21,8 +23,10 @@
 pub(crate) struct NeighbourGrid {
     cell: f64,
     origin: [f64; 3],
-    /// 64 - log2(buckets) (buckets are a power of two).
-    shift: u32,
+    /// Cell -> bucket.
+    place: Place,
+    /// The last cell along each axis that may hold points.
+    top: [i64; 3],
     /// Bucket b's points are `start[b]..start[b + 1]` in `points`, `keys`, `ids`.
     start: Vec<u32>,
     points: Vec<[f32; 3]>,
@@ -49,9 +53,22 @@ fn pack(c: [i64; 3]) -> u64 {
     ((c[0] as u64) << 42) | ((c[1] as u64) << 21) | (c[2] as u64)
 }
 
-/// The bucket of a cell: the high bits of a Fibonacci hash (`shift` = 64 - bucket bits).
-fn bucket_of(key: u64, shift: u32) -> usize {
-    (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> shift) as usize
+/// Where a cell's points are: its place in the box (`dense`: the box's cells along y
+/// and z), else the high bits of a Fibonacci hash of its key (`shift` = 64 - bucket
+/// bits).
+#[derive(Clone, Copy)]
+struct Place {
+    shift: u32,
+    dense: Option<[u64; 2]>,
+}
+
+impl Place {
+    fn bucket(&self, c: [i64; 3]) -> usize {
+        match self.dense {
+            Some([ny, nz]) => ((c[0] as u64 * ny + c[1] as u64) * nz + c[2] as u64) as usize,
+            None => (pack(c).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> self.shift) as usize,
+        }
+    }
 }
 
 fn dist_sq(a: &[f32; 3], b: &[f32; 3]) -> f32 {
@@ -92,13 +109,25 @@ impl NeighbourGrid {
             .max(floor)
             .max(f64::MIN_POSITIVE);
         let cells: Vec<[i64; 3]> = points.iter().map(|p| Self::coords(p, &lo, cell)).collect();
-        let buckets = (2 * points.len()).next_power_of_two().max(16);
-        let shift = 64 - buckets.trailing_zeros();
-        let mut start = vec![0u32; buckets + 1];
-        let bucket: Vec<u32> = cells
-            .iter()
-            .map(|c| bucket_of(pack(*c), shift) as u32)
+        // Dense (a cell's bucket its place in the box, z fastest, so neighbouring cells
+        // are near in memory) when the box has at most four cells per point, else hashed.
+        let dims: Vec<u64> = (0..3)
+            .map(|a| (((hi[a] - lo[a]) / cell).floor() as u64).min((1 << 21) - 1) + 1)
             .collect();
+        let boxed = dims[0]
+            .checked_mul(dims[1])
+            .and_then(|v| v.checked_mul(dims[2]))
+            .filter(|&v| v <= 4 * points.len() as u64 + 64);
+        let (buckets, shift, dense) = match boxed {
+            Some(v) => (v as usize, 0, Some([dims[1], dims[2]])),
+            None => {
+                let b = (2 * points.len()).next_power_of_two().max(16);
+                (b, 64 - b.trailing_zeros(), None)
+            }
+        };
+        let mut start = vec![0u32; buckets + 1];
+        let place = Place { shift, dense };
+        let bucket: Vec<u32> = cells.iter().map(|c| place.bucket(*c) as u32).collect();
         for &b in &bucket {
             start[b as usize + 1] += 1;
         }
@@ -122,7 +151,11 @@ impl NeighbourGrid {
         NeighbourGrid {
             cell,
             origin: lo,
-            shift,
+            place,
+            top: match boxed {
+                Some(_) => [0, 1, 2].map(|a| dims[a] as i64 - 1),
+                None => [(1 << 21) - 1; 3],
+            },
             start,
             points: sorted_points,
             keys: sorted_keys,
@@ -142,9 +175,9 @@ impl NeighbourGrid {
     /// cube of half-edge `reach` around `q` and are closer than `limit_sq` to `q`
     /// (strictly). Every point within `reach` of `q` is among them.
     fn gather(&self, q: &[f32; 3], reach: f64, limit_sq: f32, out: &mut Vec<u64>) {
-        let max = (1i64 << 21) - 1;
         let range = |a: usize| {
-            let c = |v: f64| (((v - self.origin[a]) / self.cell).floor() as i64).clamp(0, max);
+            let top = self.top[a];
+            let c = |v: f64| (((v - self.origin[a]) / self.cell).floor() as i64).clamp(0, top);
             let v = f64::from(q[a]);
             c(v - reach)..=c(v + reach)
         };
@@ -152,7 +185,7 @@ impl NeighbourGrid {
             for y in range(1) {
                 for z in range(2) {
                     let key = pack([x, y, z]);
-                    let b = bucket_of(key, self.shift);
+                    let b = self.place.bucket([x, y, z]);
                     let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
                     for k in s..e {
                         if self.keys[k] != key {
@@ -295,6 +328,7 @@ mod tests {
 
     #[test]
     fn neighbourhoods_are_pcls_rule_by_brute_force() {
+        let mut modes = Vec::new();
         for (seed, r, mu, max_nn) in [
             (1u64, 0.05, 2.5, 100usize),
             (2, 0.02, 2.5, 100),
@@ -303,37 +337,47 @@ mod tests {
             (5, 0.05, 0.5, 100),
             (6, 0.5, 3.0, 3),
         ] {
-            let pts = cloud(seed);
-            let grid = NeighbourGrid::new(&pts, r, mu);
-            let (mut scratch, mut out) = (Vec::new(), Vec::new());
-            // Guesses wrong both ways: tiny, the grid's, huge.
-            for (k, guess) in [1e-6, grid.first_guess, 10.0].into_iter().enumerate() {
-                for i in (k..pts.len()).step_by(3) {
-                    let d1 = grid.neighbourhood(
-                        i,
-                        r * r,
-                        mu * mu,
-                        max_nn,
-                        guess,
-                        &mut scratch,
-                        &mut out,
-                    );
-                    let want = brute(&pts, i, r, mu, max_nn);
-                    assert_eq!(out, want, "seed {seed} point {i} guess {guess}");
-                    let r_limit = (r * (1.0 + 1e-6)) as f32;
-                    let nearest = (0..pts.len())
-                        .filter(|&j| j != i)
-                        .map(|j| dist_sq(&pts[i], &pts[j]))
-                        .filter(|&d| d < r_limit * r_limit)
-                        .fold(None, |m: Option<f32>, d| Some(m.map_or(d, |m| m.min(d))));
-                    assert_eq!(
-                        d1,
-                        nearest.map(|d| f64::from(d).sqrt()),
-                        "seed {seed} point {i}"
-                    );
+            // With the strays far out (a box mostly empty: hashed cells) and without
+            // (cells placed densely).
+            for strays in [true, false] {
+                let mut pts = cloud(seed);
+                if !strays {
+                    pts.truncate(pts.len() - 20);
+                }
+                let grid = NeighbourGrid::new(&pts, r, mu);
+                modes.push(grid.place.dense.is_some());
+                let (mut scratch, mut out) = (Vec::new(), Vec::new());
+                // Guesses wrong both ways: tiny, the grid's, huge.
+                for (k, guess) in [1e-6, grid.first_guess, 10.0].into_iter().enumerate() {
+                    for i in (k..pts.len()).step_by(3) {
+                        let d1 = grid.neighbourhood(
+                            i,
+                            r * r,
+                            mu * mu,
+                            max_nn,
+                            guess,
+                            &mut scratch,
+                            &mut out,
+                        );
+                        let want = brute(&pts, i, r, mu, max_nn);
+                        assert_eq!(out, want, "seed {seed} point {i} guess {guess}");
+                        let r_limit = (r * (1.0 + 1e-6)) as f32;
+                        let nearest = (0..pts.len())
+                            .filter(|&j| j != i)
+                            .map(|j| dist_sq(&pts[i], &pts[j]))
+                            .filter(|&d| d < r_limit * r_limit)
+                            .fold(None, |m: Option<f32>, d| Some(m.map_or(d, |m| m.min(d))));
+                        assert_eq!(
+                            d1,
+                            nearest.map(|d| f64::from(d).sqrt()),
+                            "seed {seed} point {i}"
+                        );
+                    }
                 }
             }
         }
+        // Both ways of placing the cells were exercised.
+        assert!(modes.contains(&true) && modes.contains(&false), "{modes:?}");
     }
 
     #[test]
