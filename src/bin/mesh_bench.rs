@@ -14,8 +14,10 @@
 //! the input points, ours and `pcl_compute_hausdorff`'s (the oracle; "-" without PCL);
 //! and the median triangulation time (PCL's as it prints it, without file reading).
 //!
-//! `mesh_bench [--runs N] [--data DIR] [--raw-cow]` (`--raw-cow`: the cow's frames
-//! without the statistical outlier filter, sensor outliers and flying pixels kept; DIR holds `pcl/` and `stanford_bunny/`; default
+//! `mesh_bench [--runs N] [--data DIR] [--raw-cow] [--no-flying-pixels]` (`--raw-cow`:
+//! the cow's frames without the statistical outlier filter, sensor outliers and flying
+//! pixels kept; `--no-flying-pixels`: the cow rendered with the sensor's flying pixels
+//! off, to show what sets its Hausdorff distance); DIR holds `pcl/` and `stanford_bunny/`; default
 //! the crate's `tests/data`). PCL's tools are optional: without them only our columns
 //! are filled.
 
@@ -34,7 +36,7 @@ use std::time::{Duration, Instant};
 
 /// A cow rendered from 16 views around it, each frame through the statistical outlier
 /// filter (`raw`: not), animal points only, 1 cm voxels.
-fn simulated_cow(raw: bool) -> Result<Vec<[f32; 3]>> {
+fn simulated_cow(raw: bool, flying: bool) -> Result<Vec<[f32; 3]>> {
     let camera = CameraModel::new(320, 240, 60.0, 45.0).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut points = Vec::new();
     for ring in 0..2 {
@@ -49,6 +51,9 @@ fn simulated_cow(raw: bool) -> Result<Vec<[f32; 3]>> {
             config.pose =
                 Pose::from_yaw_pitch_roll(Vec3::new(-dist * c, -dist * s, height), yaw, pitch, 0.0);
             config.seed = (ring * 8 + k) as u64;
+            if !flying {
+                config.sensor.flying_pixels = 0.0;
+            }
             let sim = Simulator::new(config);
             let frame = sim.frame(0);
             let objects = sim.scene().objects();
@@ -165,6 +170,7 @@ struct Row {
 fn run() -> Result<()> {
     let mut runs = 5usize;
     let mut raw = false;
+    let mut flying = true;
     let mut data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -173,6 +179,7 @@ fn run() -> Result<()> {
             "--runs" => runs = value()?.parse().context("--runs")?,
             "--data" => data = PathBuf::from(value()?),
             "--raw-cow" => raw = true,
+            "--no-flying-pixels" => flying = false,
             other => bail!("unknown argument '{other}' (see the source's header)"),
         }
     }
@@ -203,12 +210,12 @@ fn run() -> Result<()> {
             [0.0, 0.0, 1.0],
         ),
         (
-            if raw {
-                "simulated cow, 16 views, unfiltered".into()
-            } else {
-                "simulated cow, 16 views".into()
-            },
-            simulated_cow(raw)?,
+            format!(
+                "simulated cow, 16 views{}{}",
+                if raw { ", unfiltered" } else { "" },
+                if flying { "" } else { ", no flying pixels" }
+            ),
+            simulated_cow(raw, flying)?,
             [0.0; 3],
         ),
     ];
