@@ -115,6 +115,63 @@ fn one_side_frame_measures_heights_and_leaves_widths_nan() {
         assert!(m.chest_width_m.is_nan() && m.rump_width_m.is_nan());
         assert!(m.confidence < 0.8, "one side only lowers the confidence");
     }
+    never_silently_wrong(&outcomes);
+}
+
+/// Largest relative error of a width or girth measured from one side only (the far
+/// side completed by symmetry or bracketed by seen side walls); above it the value is a
+/// guess and must be NaN instead.
+const ONE_SIDE_MAX_ERROR: f64 = 0.05;
+
+/// Every single-side width and girth that is not NaN is within [`ONE_SIDE_MAX_ERROR`]
+/// of the truth, and every one that is NaN lowered the confidence.
+fn never_silently_wrong(outcomes: &[Outcome]) {
+    for o in outcomes {
+        let m = o.measured.as_ref().expect("measured");
+        let t = &o.truth;
+        for (name, truth, got) in [
+            ("chest_width", t.chest_width, m.chest_width_m),
+            ("rump_width", t.rump_width, m.rump_width_m),
+            ("heart_girth", t.heart_girth, m.heart_girth_m),
+        ] {
+            if got.is_finite() {
+                let err = (got / truth - 1.0).abs();
+                assert!(
+                    err <= ONE_SIDE_MAX_ERROR,
+                    "{} {}: {name} {got:.3} m against {truth:.3} m ({:+.1}%) from one side, not NaN",
+                    o.case.species,
+                    o.case.build,
+                    100.0 * (got / truth - 1.0)
+                );
+            } else {
+                assert!(m.confidence < 0.8, "{name} NaN lowers the confidence");
+            }
+        }
+    }
+}
+
+/// Walks past one side camera, stitched into one model: the far side is never seen. The
+/// calf (seed 123, cattle 8) and the ram (seed 123, sheep 2) are the animals whose rump
+/// width a side wall found at the top of a one-sided section once put 39 % and 47 %
+/// short; the others are from a seed never used while developing.
+#[test]
+fn one_side_sequence_widths_and_girth_are_right_or_nan() {
+    let params = MeasureParams::default();
+    let mut outcomes = Vec::new();
+    for (species, seed, index) in [
+        (Species::Cattle, 123, 8),
+        (Species::Sheep, 123, 2),
+        (Species::Cattle, 31_337, 0),
+        (Species::Cattle, 31_337, 1),
+        (Species::Sheep, 31_337, 0),
+    ] {
+        let case = accuracy::case_of(species, Trunk::Ellipsoids, seed, index);
+        let walk = accuracy::Walk::of(&case);
+        let s = accuracy::run_sequence(&case, &walk, &params, &Default::default())
+            .expect("the chain runs");
+        outcomes.push(s.outcome);
+    }
+    never_silently_wrong(&outcomes);
 }
 
 #[test]

@@ -62,16 +62,42 @@ const FRONT_FROM: f64 = 0.3;
 /// Depth of the cap of an outline's extreme, leg bases.
 const OUTLINE_CAP: f64 = 0.05;
 
+/// The side walls' vertices must lie at least this fraction of the section's height
+/// below its top: the widest point of a trunk section is never at the top of the back,
+/// and a "side" found there is the grazing edge of a section seen from one side.
+pub const SIDE_BELOW_TOP: f64 = 0.2;
+
+/// The midpoint of the two side walls must lie within this fraction of the width from
+/// the dorsal midline (the top's vertex), as on a left/right symmetric body.
+pub const SIDE_MID_TOLERANCE: f64 = 0.25;
+
 /// The two lateral extremes `(t_min, t_max)` of a section, each a parabola fitted to the
 /// side's cap of points, `cap` deep. `None` unless both are true side walls: a concave
-/// fit whose vertex lies among the points (seen above and below it); the far edge of a
-/// section seen from one side is not.
+/// fit whose vertex lies among the points (seen above and below it), well below the
+/// section's top ([`SIDE_BELOW_TOP`]), with their midpoint on the dorsal midline when
+/// the top was seen ([`SIDE_MID_TOLERANCE`]); the far edge of a section seen from one
+/// side is none of these.
 fn side_extremes(section: &[[f64; 2]], cap: f64) -> Option<(f64, f64)> {
     let right: Vec<[f64; 2]> = section.iter().map(|p| [p[1], p[0]]).collect();
     let left: Vec<[f64; 2]> = section.iter().map(|p| [p[1], -p[0]]).collect();
     let (hi, _, hi_inside) = cap_vertex(&right, cap)?;
     let (lo, _, lo_inside) = cap_vertex(&left, cap)?;
-    (hi_inside && lo_inside).then_some((-lo[1], hi[1]))
+    if !(hi_inside && lo_inside) {
+        return None;
+    }
+    let (t_lo, t_hi) = (-lo[1], hi[1]);
+    let z = || section.iter().map(|p| p[1]);
+    let (bottom, top) = (kth_smallest(z(), 2), kth_largest(z(), 2));
+    let below = top - SIDE_BELOW_TOP * (top - bottom);
+    if !(hi[0] <= below && lo[0] <= below && t_hi > t_lo) {
+        return None;
+    }
+    if let Some(([t_top, _], _, true)) = cap_vertex(section, 0.05 * (top - bottom)) {
+        if (0.5 * (t_lo + t_hi) - t_top).abs() > SIDE_MID_TOLERANCE * (t_hi - t_lo) {
+            return None;
+        }
+    }
+    Some((t_lo, t_hi))
 }
 
 /// A tenth of a section's lateral half extent: the depth of its side caps.
@@ -372,6 +398,7 @@ pub fn measure_points(
     let (mut chest_floor_z, mut chest_width, mut heart_girth) = (f64::NAN, f64::NAN, f64::NAN);
     let mut chest_floor = None;
     let mut floor_seen = false;
+    let mut floor_t = None;
     let loop_at = |s: f64, hull: &[[f64; 2]]| -> Vec<P3> {
         hull.iter()
             .map(|q| frame.to_ground(&[s, q[0], q[1]]))
@@ -383,6 +410,7 @@ pub fn measure_points(
             chest_floor_z = -z;
             chest_floor = Some([girth_s, t, -z]);
             floor_seen = inside;
+            floor_t = inside.then_some(t);
         }
         let cover = coverage(&chest);
         let sides = side_extremes(&chest, side_cap(&chest));
@@ -398,7 +426,7 @@ pub fn measure_points(
                 cover * 100.0,
                 if sides.is_some() { "both" } else { "not both" }
             ));
-            match mirror_completed(&chest).filter(|_| floor_seen) {
+            match mirror_completed(&chest, floor_t) {
                 Some((done, _)) => {
                     if let Some((perimeter, hull)) = smooth_perimeter(&done) {
                         heart_girth = perimeter;
@@ -412,7 +440,7 @@ pub fn measure_points(
                     }
                 }
                 None => notes.push(
-                    "heart girth not observable: the top of the back was not seen on both sides of the midline, or the chest floor was not seen".into(),
+                    "heart girth not observable: the top of the back was not seen past its crest, the chest floor was not seen on the same midline, or the seen side not down past its widest point".into(),
                 ),
             }
         }

@@ -11,12 +11,13 @@
 //! covers nearly every sector; a section seen from one side about half.
 //!
 //! **Symmetry completion.** When one side is missing, the section is mirrored across the
-//! vertical line `t = t_mid` and the hull taken of both. `t_mid` is the `t` of the
-//! highest point of the section (the dorsal midline, the most reliable surface of the
-//! back), which is only right when the top of the back was seen: the completion is used
-//! only if the highest point has seen points on both of its sides within the section's
-//! top [`TOP_BAND`], and the measurer uses it only when the chest floor was also seen
-//! as a minimum (otherwise the girth is not observable and is NaN).
+//! vertical line `t = t_mid` and the hull taken of both. `t_mid` is the vertex of the
+//! section's top (the dorsal midline, the most reliable surface of the back), which is
+//! only right when the top of the back was seen past its crest: the completion is used
+//! only if the vertex has seen points on both of its sides within the section's top
+//! [`TOP_BAND`], the chest floor was seen as a minimum on the same midline, and the seen
+//! side was seen down past its widest point ([`mirror_completed`]); otherwise the girth
+//! is not observable and is NaN.
 
 /// Sectors of the coverage histogram.
 pub const COVERAGE_BINS: usize = 36;
@@ -51,32 +52,63 @@ pub fn coverage(points: &[[f64; 2]]) -> f64 {
     bins.iter().filter(|b| **b).count() as f64 / COVERAGE_BINS as f64
 }
 
-/// The section mirrored across the vertical line through its highest point, when the
-/// top is bracketed by seen points (see the module docs); `None` otherwise. Returns the
-/// completed points and the mirror line's `t`.
-pub fn mirror_completed(points: &[[f64; 2]]) -> Option<(Vec<[f64; 2]>, f64)> {
+/// Agreement asked of the two midline estimates of a one-sided section (the top's
+/// vertex and the chest floor's), fraction of the seen half width.
+pub const MIDLINE_TOLERANCE: f64 = 0.1;
+
+/// The section mirrored across its dorsal midline, when the section gives a midline
+/// that can be trusted (see the module docs); `None` otherwise. `floor_t`: the `t` of the
+/// section's lowest point when it was seen as a minimum (points on both of its sides).
+/// Returns the completed points and the mirror line's `t`.
+///
+/// The midline is the vertex of a parabola fitted to the top [`TOP_BAND`] of the
+/// section (the highest single point wanders over the flat top with the noise), and is
+/// used only when
+/// - seen points bracket it in that band (the top of the back was seen past its crest),
+/// - the chest floor, the other end of the midline on a symmetric body, lies within
+///   [`MIDLINE_TOLERANCE`] of the seen half width of it, and
+/// - the seen side's wall is a true extreme: a concave vertex among the points, below
+///   the top band (the half section was seen down past its widest point).
+pub fn mirror_completed(points: &[[f64; 2]], floor_t: Option<f64>) -> Option<(Vec<[f64; 2]>, f64)> {
+    use super::profile::cap_vertex;
     let top = points
         .iter()
-        .copied()
-        .max_by(|a, b| a[1].total_cmp(&b[1]))?;
+        .map(|p| p[1])
+        .fold(f64::NEG_INFINITY, f64::max);
     let bottom = points.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-    let band = TOP_BAND * (top[1] - bottom);
-    let width = {
-        let lo = points.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
-        let hi = points
-            .iter()
-            .map(|p| p[0])
-            .fold(f64::NEG_INFINITY, f64::max);
-        hi - lo
-    };
-    let near_top: Vec<&[f64; 2]> = points.iter().filter(|p| p[1] >= top[1] - band).collect();
-    let reach = 0.05 * width;
-    let left = near_top.iter().any(|p| p[0] < top[0] - reach);
-    let right = near_top.iter().any(|p| p[0] > top[0] + reach);
+    if !(top > bottom) {
+        return None;
+    }
+    let band = TOP_BAND * (top - bottom);
+    let ([t_mid, _], _, inside) = cap_vertex(points, band)?;
+    if !inside {
+        return None;
+    }
+    let (lo, hi) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[0]), b.max(p[0]))
+        });
+    let reach = 0.05 * (hi - lo);
+    let near_top = || points.iter().filter(|p| p[1] >= top - band);
+    let left = near_top().any(|p| p[0] < t_mid - reach);
+    let right = near_top().any(|p| p[0] > t_mid + reach);
     if !(left && right) {
         return None;
     }
-    let t_mid = top[0];
+    if (floor_t? - t_mid).abs() > MIDLINE_TOLERANCE * (hi - t_mid).max(t_mid - lo) {
+        return None;
+    }
+    // A seen side wall: a concave vertex among the points, below the top band (on a
+    // section seen from one side, only the seen side can have one).
+    let wall = |sign: f64| {
+        let side: Vec<[f64; 2]> = points.iter().map(|p| [p[1], sign * p[0]]).collect();
+        let half = if sign > 0.0 { hi - t_mid } else { t_mid - lo };
+        matches!(cap_vertex(&side, 0.1 * half), Some(([z, _], _, true)) if z < top - band)
+    };
+    if !(wall(1.0) || wall(-1.0)) {
+        return None;
+    }
     let mut out = points.to_vec();
     out.extend(points.iter().map(|p| [2.0 * t_mid - p[0], p[1]]));
     Some((out, t_mid))
@@ -235,13 +267,19 @@ mod tests {
         use std::f64::consts::PI;
         let (a, b) = (0.3, 0.4);
         let half = ellipse(a, b, 4000, 0.4 * PI, 1.6 * PI);
-        let (done, t_mid) = mirror_completed(&half).expect("top bracketed");
+        let (done, t_mid) = mirror_completed(&half, Some(0.0)).expect("top bracketed");
         assert!(t_mid.abs() < 1e-3);
         let want = crate::camera::truth::ellipse_perimeter(a, b);
         let got = convex_hull(&done).0;
         assert!((got - want).abs() / want < 5e-4, "{got} vs {want}");
         // Seen only below the top: no completion.
         let low = ellipse(a, b, 400, 0.7 * PI, 1.6 * PI);
-        assert!(mirror_completed(&low).is_none());
+        assert!(mirror_completed(&low, Some(0.0)).is_none());
+        // A chest floor off the midline, or not seen as a minimum: no completion.
+        assert!(mirror_completed(&half, Some(0.1)).is_none());
+        assert!(mirror_completed(&half, None).is_none());
+        // Seen only above the widest point (no side wall): no completion.
+        let top_only = ellipse(a, b, 4000, 0.1 * PI, 0.9 * PI);
+        assert!(mirror_completed(&top_only, Some(0.0)).is_none());
     }
 }
