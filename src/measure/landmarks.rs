@@ -28,7 +28,8 @@
 use super::axis::{principal, Principal};
 use super::legless;
 use super::profile::{
-    cap_top, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns, Column, Sz,
+    cap_top, cap_top_beyond, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
+    Column, Sz,
 };
 use super::section::{convex_hull, coverage, mirror_completed, smooth_perimeter};
 use super::{
@@ -58,6 +59,11 @@ const GAP: f64 = 0.06;
 /// The front outline is read from this fraction of the chest depth above the chest
 /// floor (below, the brisket curves back under the chest).
 const FRONT_FROM: f64 = 0.3;
+
+/// How far beyond the seen points (fraction of their lateral extent) the vertex of an
+/// end's surface may lie: seen from one side, the points stop short of the end's crest
+/// on the midline, where the view grazes the surface.
+const END_REACH: f64 = 1.0;
 
 /// Depth of the cap of an outline's extreme, leg bases.
 const OUTLINE_CAP: f64 = 0.05;
@@ -571,7 +577,7 @@ pub fn measure_points(
             .step_by(2)
             .flat_map(|(_, r)| r.iter().map(|p| [p[2], p[1], p[0]]))
             .collect();
-        let ([z, t, out], n) = cap_top(&pts, outline_cap).or_else(|| {
+        let ([z, t, out], n) = cap_top_beyond(&pts, outline_cap, END_REACH).or_else(|| {
             pts.iter()
                 .max_by(|a, b| a[2].total_cmp(&b[2]))
                 .map(|p| (*p, 1))

@@ -239,6 +239,13 @@ pub fn cap_vertex(points: &[[f64; 2]], cap: f64) -> Option<([f64; 2], usize, boo
 /// maximum when it is concave with the maximum inside the points' extent, otherwise the
 /// highest fitted value at a point. Returns `[s, t, z]` and the points fitted.
 pub fn cap_top(points: &[Sz], cap: f64) -> Option<(Sz, usize)> {
+    cap_top_beyond(points, cap, 0.0)
+}
+
+/// [`cap_top`], whose maximum may also lie beyond the points' extent in the second
+/// coordinate (`t`) by up to `t_reach` times that extent: the crest of a surface seen
+/// from one side only, whose points stop short of it.
+pub fn cap_top_beyond(points: &[Sz], cap: f64, t_reach: f64) -> Option<(Sz, usize)> {
     let top = kth_largest(points.iter().map(|p| p[2]), 2);
     let cap_pts: Vec<Sz> = points
         .iter()
@@ -275,7 +282,8 @@ pub fn cap_top(points: &[Sz], cap: f64) -> Option<(Sz, usize)> {
     if a < 0.0 && det > 0.0 {
         let s = (-c[1] * d + c[2] * b) / det;
         let t = (-c[2] * a + c[1] * b) / det;
-        if s >= lo[0] && s <= hi[0] && t >= lo[1] && t <= hi[1] {
+        let reach = t_reach * (hi[1] - lo[1]);
+        if s >= lo[0] && s <= hi[0] && t >= lo[1] - reach && t <= hi[1] + reach {
             return Some(([s + s0, t + t0, f(s, t)], used));
         }
     }
