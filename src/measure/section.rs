@@ -76,7 +76,7 @@ pub fn mirror_completed(points: &[[f64; 2]], floor_t: Option<f64>) -> Option<(Ve
         .map(|p| p[1])
         .fold(f64::NEG_INFINITY, f64::max);
     let bottom = points.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-    if !(top > bottom) {
+    if top <= bottom || !top.is_finite() {
         return None;
     }
     let band = TOP_BAND * (top - bottom);
