@@ -402,6 +402,7 @@ fn the_calibrated_rig_measures_within_two_tenths_of_a_point_of_the_unbiased_came
     let calibrated = RangeSetup {
         range_scale: Some(SCALE),
         correction: Some(correction),
+        ..RangeSetup::default()
     };
     let params = MeasureParams::default();
     let run = |range: &RangeSetup| -> Vec<Outcome> {
