@@ -16,8 +16,8 @@ use livestock_perception::measure::Species;
 use livestock_perception::msg::BodySize;
 use livestock_perception::params::{ParamOverride, ParamValue, Params};
 use livestock_perception::scan::{
-    find_ground, load, scan_files, GroundHint, GroundSource, Rigid, ScanInput, ScanParams,
-    ScanResult,
+    find_ground, load, scan_files, scan_points, GroundHint, GroundSource, Rigid, ScanInput,
+    ScanParams, ScanResult,
 };
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};
@@ -574,21 +574,20 @@ fn no_legs_no_floor_measures_with_ground_given() -> Result<()> {
     let (angle, offset) = plane_error(given.grounded.plane_world, floor);
     // (acos resolves about 1e-6 degrees near 0.)
     assert!(angle < 1e-4 && offset < 1e-6, "{angle} deg {offset} m");
-    // Heights: the legs are gone, the trunk is the same.
-    let (g, w) = (given.body_size(), with_floor.body_size());
-    for (a, b, t) in [
-        (g.withers_height_m, w.withers_height_m, truth.withers_height),
-        (g.hip_height_m, w.hip_height_m, truth.hip_height),
-        (g.body_length_m, w.body_length_m, truth.body_length),
-        (g.heart_girth_m, w.heart_girth_m, truth.heart_girth),
-    ] {
-        // Both NaN: unobservable in both (the rig's bull's girth section is not seen on
-        // both sides).
-        assert!(
-            (a.is_nan() && b.is_nan()) || (a - b).abs() / t <= 0.005,
-            "{a} vs {b}"
-        );
-    }
+    // Every dimension: the legs are gone, the trunk is the same, the windows stand at
+    // the legs' junctions under the trunk.
+    assert_close("legless bull", &given, &with_floor, &truth, 0.005);
+    assert!(
+        given
+            .measurement
+            .notes
+            .iter()
+            .any(|n| n.contains("front legs at the legs' junction")
+                && n.contains("hind legs at the legs' junction")),
+        "{:?}",
+        given.measurement.notes
+    );
+    assert!(given.measurement.confidence < with_floor.measurement.confidence);
     // The same through the command line, as JSON on the last line.
     let ground = floor.map(|v| v.to_string()).join(",");
     let (ok, out, err) = scan_bin(&[
@@ -672,5 +671,93 @@ fn command_line_errors_name_the_problem() -> Result<()> {
     // --help lists the parameters and says how NaN is printed.
     let (ok, out, _) = scan_bin(&["--help"])?;
     assert!(ok && out.contains("hooves.min_legs") && out.contains("`null` in JSON"));
+    Ok(())
+}
+
+/// The animals of the floorless and legless tables: species, build, seed, extra
+/// simulator parameters.
+fn table_animals() -> Vec<(
+    &'static str,
+    &'static str,
+    i64,
+    Vec<(&'static str, &'static str)>,
+)> {
+    let cow = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/animals/dairy_cow.ply"
+    );
+    vec![
+        ("cattle", "bull", 4, vec![]),
+        ("cattle", "cow", 7, vec![]),
+        ("sheep", "ram", 6, vec![]),
+        ("sheep", "lamb", 8, vec![]),
+        ("sheep", "ewe", 5, vec![]),
+        ("cattle", "", 3, vec![("animal.mesh", cow)]),
+    ]
+}
+
+/// Prints, per animal and frame, each dimension's distance (percentage points of the
+/// truth) from the floor measurement: floorless (legs kept, ground from the hooves) and
+/// legless (ground given). `cargo test --release --test scan floorless_table -- --ignored --nocapture`
+#[test]
+#[ignore = "a table, not a check: the checks are the floorless_* and no_legs_* tests"]
+fn floorless_table() -> Result<()> {
+    let params = ScanParams::default();
+    for (species, build, seed, extra) in table_animals() {
+        let sp: Species = species.parse().map_err(anyhow::Error::msg)?;
+        let name = if build.is_empty() { "mesh cow" } else { build };
+        let (views, truth) = rig_with(species, build, seed, &extra)?;
+        let dir = tmp()?;
+        let with_floor = scan_files(
+            &write_views(dir.path(), &views, &Rigid::identity())?,
+            sp,
+            GroundHint::None,
+            &params,
+        )?;
+        let show = |label: &str, r: &Result<ScanResult, _>| match r {
+            Ok(r) => {
+                let r: &ScanResult = r;
+                let cells: Vec<String> = dims(&r.body_size())
+                    .into_iter()
+                    .zip(dims(&with_floor.body_size()))
+                    .zip(truth_dims(&truth))
+                    .map(|(((n, a), (_, b)), t)| {
+                        format!("{}={:+.2}", &n[..n.len() - 2], 100.0 * (a - b) / t)
+                    })
+                    .collect();
+                println!(
+                    "{name} {label}: {} conf {:.2}: {}",
+                    r.grounded.source.name(),
+                    r.measurement.confidence,
+                    cells.join(" ")
+                );
+            }
+            Err(e) => println!("{name} {label}: {e}"),
+        };
+        let cells: Vec<String> = dims(&with_floor.body_size())
+            .into_iter()
+            .zip(truth_dims(&truth))
+            .map(|((n, a), t)| format!("{}={:+.2}", &n[..n.len() - 2], 100.0 * (a - t) / t))
+            .collect();
+        println!("{name} floor - truth: {}", cells.join(" "));
+        for (k, w) in [
+            z_down(),
+            random_rigid(41),
+            random_rigid(42),
+            random_rigid(43),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let pts = fused(&views, w, Label::is_animal);
+            let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
+            let r = scan_points(&points, 1, sp, GroundHint::None, &params);
+            show(&format!("floorless {k}"), &r);
+            let pts = fused(&views, w, |l| l.is_animal() && l != Label::Leg);
+            let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
+            let r = scan_points(&points, 1, sp, GroundHint::Plane(world_floor(w)), &params);
+            show(&format!("legless {k}"), &r);
+        }
+    }
     Ok(())
 }

@@ -296,11 +296,18 @@ pub fn measure_points(
     let mut confidence = 0.6 + 0.4 * head.support;
     if let Some(l) = &legless {
         confidence *= legless::LEGLESS_CONFIDENCE;
+        let how = |found: bool, from_end: f64| {
+            if found {
+                "at the legs' junction under the trunk".to_string()
+            } else {
+                format!("not seen, assumed {from_end:.2} trunk lengths from its end")
+            }
+        };
         notes.push(format!(
-            "no leg columns: windows placed from the trunk ({:.2} m long) by body proportion (legs assumed {:.2} and {:.2} trunk lengths from its ends): confidence x {}",
+            "no leg columns: windows placed from the trunk ({:.2} m long): front legs {}, hind legs {}: confidence x {}",
             l.trunk.1 - l.trunk.0,
-            legless::FRONT_FROM_END,
-            legless::HIND_FROM_END,
+            how(l.found[0], legless::FRONT_FROM_END),
+            how(l.found[1], legless::HIND_FROM_END),
             legless::LEGLESS_CONFIDENCE
         ));
     }
@@ -615,6 +622,17 @@ pub fn measure_points(
         (Some((a, _)), Some((b, _))) => ((a[0] - b[0]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
         _ => f64::NAN,
     };
+
+    // Without legs, a section whose legs' junction was not seen is not placed by the
+    // anatomy: its dimensions (and the body length, whose search bands the chest sets)
+    // are not observable.
+    let legless_found = legless.as_ref().map_or([true, true], |l| l.found);
+    let not_placed = |v: f64, found: bool| if found { v } else { f64::NAN };
+    let chest_depth_seen = not_placed(chest_depth_seen, legless_found[0]);
+    let chest_width = not_placed(chest_width, legless_found[0]);
+    let heart_girth = not_placed(heart_girth, legless_found[0]);
+    let rump_width = not_placed(rump_width, legless_found[1]);
+    let body_length = not_placed(body_length, legless_found[0] && legless_found[1]);
 
     // Confidence and the output.
     let dims = [
