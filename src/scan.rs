@@ -62,7 +62,7 @@ use crate::segment::{
     euclidean_clusters, fit_plane, AxisConstraint, ClusterError, ClusterParams, RansacParams,
 };
 use crate::spatial::PointTree;
-use crate::stance::{on_soles, standing_plane, StanceParams};
+use crate::stance::{by_symmetry, on_soles, standing_plane, StanceParams};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -1065,6 +1065,27 @@ pub fn find_ground(
                             )
                         }
                         None => (s.plane, s.legs),
+                    };
+                    // The tilt from the anatomy: up in the left/right mirror plane, the
+                    // front and hind soles on the ground.
+                    let plane = match by_symmetry(canonical.points(), &animal_pts, plane, height)
+                    {
+                        Some(turned) => {
+                            let a = Vector3::new(plane[0], plane[1], plane[2]);
+                            let b = Vector3::new(turned[0], turned[1], turned[2]);
+                            notes.push(format!(
+                                "standing plane turned {:.2} deg to the animal's mirror plane and its front and hind soles",
+                                a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees()
+                            ));
+                            turned
+                        }
+                        None => {
+                            notes.push(
+                                "the animal's mirror plane was not found: the stance's tilt is kept"
+                                    .into(),
+                            );
+                            plane
+                        }
                     };
                     found = Some((GroundSource::Hooves, plane, animal, legs));
                 }

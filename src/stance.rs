@@ -596,6 +596,176 @@ pub fn on_soles(raw: &[[f32; 3]], plane: [f64; 4], height: f64) -> Option<([f64;
     Some(([n.x, n.y, n.z, d], feet))
 }
 
+/// Points of the upper body the mirror plane is fitted on (an even subsample).
+const MIRROR_POINTS: usize = 4000;
+/// Steps of the mirror plane's search.
+const MIRROR_ROUNDS: usize = 40;
+/// First step of the search in roll and yaw, degrees (halved when no step improves).
+const MIRROR_STEP_DEG: f64 = 4.0;
+/// A reflected point costs at most this distance (metres) to its nearest point.
+const MIRROR_CAP_M: f64 = 0.05;
+/// The mirror plane may turn the up direction by at most this much (degrees); a larger
+/// turn means the body was not symmetric enough to tell.
+const MAX_MIRROR_TURN_DEG: f64 = 15.0;
+
+/// The animal's left/right mirror plane `(m, c)` (unit normal `m` across the body,
+/// `m . p = c` on the plane) from the points of `body` higher than half `height` above
+/// `plane`: starting from the upper body's narrowest horizontal direction, each point is
+/// reflected across the plane, paired with its nearest point (pairs farther than
+/// [`MIRROR_PAIR`] median distances are left out: a part seen on one side only) and the
+/// plane is refitted to the pairs: its normal the main direction of the pairs'
+/// differences, through their midpoints. `None` for fewer than 50 upper points.
+pub fn mirror_plane(
+    body: &[[f32; 3]],
+    plane: [f64; 4],
+    height: f64,
+) -> Option<(Vector3<f64>, f64)> {
+    let n = Vector3::new(plane[0], plane[1], plane[2]);
+    let upper: Vec<[f32; 3]> = body
+        .iter()
+        .filter(|p| p.iter().all(|c| c.is_finite()))
+        .filter(|p| {
+            let q = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+            n.dot(&q) + plane[3] > 0.5 * height
+        })
+        .copied()
+        .collect();
+    if upper.len() < 50 {
+        return None;
+    }
+    let v = |p: &[f32; 3]| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+    let centroid = upper.iter().map(v).sum::<Vector3<f64>>() / upper.len() as f64;
+    // The narrowest horizontal direction of the upper body.
+    let (e1, e2) = basis(&n);
+    let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+    for p in &upper {
+        let d = v(p) - centroid;
+        let (x, y) = (e1.dot(&d), e2.dot(&d));
+        a += x * x;
+        b += x * y;
+        c += y * y;
+    }
+    // Eigenvector of [[a, b], [b, c]] with the smaller eigenvalue.
+    let theta = 0.5 * (2.0 * b).atan2(a - c);
+    let major = e1 * theta.cos() + e2 * theta.sin();
+    let mut m = n.cross(&major).normalize();
+    let mut off = m.dot(&centroid);
+    let tree = crate::spatial::PointTree::new(&upper);
+    let stride = upper.len().div_ceil(MIRROR_POINTS);
+    let sample: Vec<Vector3<f64>> = upper.iter().step_by(stride).map(v).collect();
+    // The mismatch of the reflection across the plane of normal `m` through `off`: the
+    // mean distance of each reflected point to its nearest point, capped (a part seen
+    // on one side only costs the cap).
+    let cost = |m: &Vector3<f64>, off: f64| -> f64 {
+        sample
+            .iter()
+            .map(|p| {
+                let r = p - m * (2.0 * (m.dot(p) - off));
+                tree.nearest_one(&[r.x as f32, r.y as f32, r.z as f32])
+                    .map_or(MIRROR_CAP_M, |(_, d2)| {
+                        f64::from(d2).sqrt().min(MIRROR_CAP_M)
+                    })
+            })
+            .sum::<f64>()
+            / sample.len() as f64
+    };
+    // Roll about the body's long axis and yaw about up, then the offset, searched
+    // coordinate by coordinate on shrinking steps.
+    let base_m = m;
+    let turn = |roll: f64, yaw: f64| -> Vector3<f64> {
+        let r = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(major), roll)
+            * nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(n), yaw);
+        (r * base_m).normalize()
+    };
+    let (mut roll, mut yaw) = (0.0f64, 0.0f64);
+    let mut best = cost(&m, off);
+    let mut step = MIRROR_STEP_DEG.to_radians();
+    let mut step_off = 0.02;
+    for _ in 0..MIRROR_ROUNDS {
+        let mut improved = false;
+        for (dr, dy, doff) in [
+            (step, 0.0, 0.0),
+            (-step, 0.0, 0.0),
+            (0.0, step, 0.0),
+            (0.0, -step, 0.0),
+            (0.0, 0.0, step_off),
+            (0.0, 0.0, -step_off),
+        ] {
+            let mt = turn(roll + dr, yaw + dy);
+            let c = cost(&mt, off + doff);
+            if c < best {
+                (best, roll, yaw, off, m) = (c, roll + dr, yaw + dy, off + doff, mt);
+                improved = true;
+            }
+        }
+        if !improved {
+            step *= 0.5;
+            step_off *= 0.5;
+        }
+    }
+    Some((m, off))
+}
+
+/// A standing plane (unit normal up, at the soles: from [`standing_plane`] and
+/// [`on_soles`]) turned by the animal's anatomy instead of the contacts' fit: "up" lies
+/// in the animal's left/right mirror plane ([`mirror_plane`], from the filtered `body`),
+/// which fixes the roll; the pitch about the mirror plane's normal is that of the line
+/// through the front and the hind feet's soles (the lowest point with another within
+/// [`SOLE_SUPPORT_M`] above it, of the unfiltered `raw` points in the sole band, split
+/// at the body's centroid along the axis): each pair of legs stands on the ground.
+/// The height is the lower of the two soles. `None` when the mirror plane is not found,
+/// a group has no sole, or the turn exceeds [`MAX_MIRROR_TURN_DEG`].
+pub fn by_symmetry(
+    raw: &[[f32; 3]],
+    body: &[[f32; 3]],
+    plane: [f64; 4],
+    height: f64,
+) -> Option<[f64; 4]> {
+    if !(height.is_finite() && height > 0.0) {
+        return None;
+    }
+    let n = Vector3::new(plane[0], plane[1], plane[2]);
+    let (m, _) = mirror_plane(body, plane, height)?;
+    let up = (n - m * m.dot(&n)).try_normalize(1e-9)?;
+    let forward = m.cross(&up);
+    let v = |p: &[f32; 3]| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+    let finite_body: Vec<Vector3<f64>> = body
+        .iter()
+        .filter(|p| p.iter().all(|c| c.is_finite()))
+        .map(v)
+        .collect();
+    let centre =
+        forward.dot(&(finite_body.iter().sum::<Vector3<f64>>() / finite_body.len().max(1) as f64));
+    // The sole band's points by height above the plane, front and hind of the centre.
+    let mut groups: [Vec<(f64, Vector3<f64>)>; 2] = [Vec::new(), Vec::new()];
+    for p in raw.iter().filter(|p| p.iter().all(|c| c.is_finite())) {
+        let q = v(p);
+        let h = n.dot(&q) + plane[3];
+        if h >= -SOLE_BAND_DOWN * height && h <= SOLE_BAND_UP * height {
+            groups[usize::from(forward.dot(&q) > centre)].push((up.dot(&q), q));
+        }
+    }
+    let mut soles = Vec::new();
+    for g in &mut groups {
+        g.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let sole = (0..g.len().saturating_sub(1))
+            .find(|&i| g[i + 1].0 - g[i].0 <= SOLE_SUPPORT_M)
+            .map(|i| g[i].1)?;
+        soles.push(sole);
+    }
+    let along = soles[1] - soles[0];
+    let along = (along - m * m.dot(&along)).try_normalize(1e-9)?;
+    let new_up = (up - along * along.dot(&up)).try_normalize(1e-9)?;
+    if new_up.dot(&n) < MAX_MIRROR_TURN_DEG.to_radians().cos() {
+        return None;
+    }
+    let d = -soles
+        .iter()
+        .map(|s| new_up.dot(s))
+        .fold(f64::INFINITY, f64::min);
+    Some([new_up.x, new_up.y, new_up.z, d])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

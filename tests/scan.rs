@@ -731,6 +731,11 @@ fn floorless_table() -> Result<()> {
                     r.measurement.confidence,
                     cells.join(" ")
                 );
+                if std::env::var_os("FLOORLESS_NOTES").is_some() {
+                    for n in &r.measurement.notes {
+                        println!("    {n}");
+                    }
+                }
             }
             Err(e) => println!("{name} {label}: {e}"),
         };
@@ -753,6 +758,13 @@ fn floorless_table() -> Result<()> {
             let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
             let r = scan_points(&points, 1, sp, GroundHint::None, &params);
             show(&format!("floorless {k}"), &r);
+            if let Ok(r) = &r {
+                let (angle, offset) = plane_error(r.grounded.plane_world, world_floor(w));
+                println!(
+                    "    ground {angle:.3} deg, {:.1} mm off the floor",
+                    1e3 * offset
+                );
+            }
             let pts = fused(&views, w, |l| l.is_animal() && l != Label::Leg);
             let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
             let r = scan_points(&points, 1, sp, GroundHint::Plane(world_floor(w)), &params);
