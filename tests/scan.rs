@@ -417,7 +417,7 @@ fn scan_writes_the_animals_mesh() -> Result<()> {
 
 /// The floor cropped away, legs kept, in random frames: the ground from the hooves.
 #[test]
-#[ignore = "the stance's tilt is still up to 2.8 degrees off (bull frame 0: 0.96 deg, 27.8 mm at the test's reference point; the height under the animal is within about 1.5 cm since the plane is moved onto the unfiltered soles)"]
+#[ignore = "with the mirror-plane tilt the ground is 0.32 (cow) to 1.24 (bull) degrees off the floor (ram 0.94, ewe 0.41); lamb and mesh cow find no stance; see floorless_table"]
 fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
     for (species, build, seed) in [
         ("cattle", "bull", 4),
@@ -453,7 +453,7 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
-#[ignore = "the hooves ground's tilt is not yet exact enough: bull withers 0.34 pp but hip height 1.0 pp off the floor measurement (goal 0.5 pp); see floorless_clouds_stand_on_their_hooves"]
+#[ignore = "the hooves ground's tilt is not yet exact enough: bull withers +0.97 / hips -0.65 pp, cow -0.87 / -1.13, ram hips +1.85 off the floor measurement (goal 0.5 pp); see floorless_table"]
 fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
     let params = ScanParams::default();
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {
