@@ -16,8 +16,8 @@ use livestock_perception::measure::Species;
 use livestock_perception::msg::BodySize;
 use livestock_perception::params::{ParamOverride, ParamValue, Params};
 use livestock_perception::scan::{
-    find_ground, load, scan_files, GroundHint, GroundSource, Rigid, ScanInput, ScanParams,
-    ScanResult,
+    find_ground, load, scan_files, scan_points, GroundHint, GroundSource, Rigid, ScanInput,
+    ScanParams, ScanResult,
 };
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};
@@ -417,7 +417,7 @@ fn scan_writes_the_animals_mesh() -> Result<()> {
 
 /// The floor cropped away, legs kept, in random frames: the ground from the hooves.
 #[test]
-#[ignore = "the stance's tilt is still up to 2.8 degrees off (bull frame 0: 0.96 deg, 27.8 mm at the test's reference point; the height under the animal is within about 1.5 cm since the plane is moved onto the unfiltered soles)"]
+#[ignore = "with the mirror-plane tilt the ground is 0.32 (cow) to 1.24 (bull) degrees off the floor (ram 0.94, ewe 0.41); lamb and mesh cow find no stance; see floorless_table"]
 fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
     for (species, build, seed) in [
         ("cattle", "bull", 4),
@@ -453,7 +453,7 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
-#[ignore = "the hooves ground's tilt is not yet exact enough: bull withers 0.34 pp but hip height 1.0 pp off the floor measurement (goal 0.5 pp); see floorless_clouds_stand_on_their_hooves"]
+#[ignore = "the hooves ground's tilt is not yet exact enough: bull withers +0.97 / hips -0.65 pp, cow -0.87 / -1.13, ram hips +1.85 off the floor measurement (goal 0.5 pp); see floorless_table"]
 fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
     let params = ScanParams::default();
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {
@@ -574,21 +574,20 @@ fn no_legs_no_floor_measures_with_ground_given() -> Result<()> {
     let (angle, offset) = plane_error(given.grounded.plane_world, floor);
     // (acos resolves about 1e-6 degrees near 0.)
     assert!(angle < 1e-4 && offset < 1e-6, "{angle} deg {offset} m");
-    // Heights: the legs are gone, the trunk is the same.
-    let (g, w) = (given.body_size(), with_floor.body_size());
-    for (a, b, t) in [
-        (g.withers_height_m, w.withers_height_m, truth.withers_height),
-        (g.hip_height_m, w.hip_height_m, truth.hip_height),
-        (g.body_length_m, w.body_length_m, truth.body_length),
-        (g.heart_girth_m, w.heart_girth_m, truth.heart_girth),
-    ] {
-        // Both NaN: unobservable in both (the rig's bull's girth section is not seen on
-        // both sides).
-        assert!(
-            (a.is_nan() && b.is_nan()) || (a - b).abs() / t <= 0.005,
-            "{a} vs {b}"
-        );
-    }
+    // Every dimension: the legs are gone, the trunk is the same, the windows stand at
+    // the legs' junctions under the trunk.
+    assert_close("legless bull", &given, &with_floor, &truth, 0.005);
+    assert!(
+        given
+            .measurement
+            .notes
+            .iter()
+            .any(|n| n.contains("front legs at the legs' junction")
+                && n.contains("hind legs at the legs' junction")),
+        "{:?}",
+        given.measurement.notes
+    );
+    assert!(given.measurement.confidence < with_floor.measurement.confidence);
     // The same through the command line, as JSON on the last line.
     let ground = floor.map(|v| v.to_string()).join(",");
     let (ok, out, err) = scan_bin(&[
@@ -771,5 +770,105 @@ fn with_a_larger_object_beside_it_the_classifier_picks_the_animal() -> Result<()
         "{:?}",
         r.grounded.notes
     );
+    Ok(())
+}
+
+/// The animals of the floorless and legless tables: species, build, seed, extra
+/// simulator parameters.
+fn table_animals() -> Vec<(
+    &'static str,
+    &'static str,
+    i64,
+    Vec<(&'static str, &'static str)>,
+)> {
+    let cow = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/animals/dairy_cow.ply"
+    );
+    vec![
+        ("cattle", "bull", 4, vec![]),
+        ("cattle", "cow", 7, vec![]),
+        ("sheep", "ram", 6, vec![]),
+        ("sheep", "lamb", 8, vec![]),
+        ("sheep", "ewe", 5, vec![]),
+        ("cattle", "", 3, vec![("animal.mesh", cow)]),
+    ]
+}
+
+/// Prints, per animal and frame, each dimension's distance (percentage points of the
+/// truth) from the floor measurement: floorless (legs kept, ground from the hooves) and
+/// legless (ground given). `cargo test --release --test scan floorless_table -- --ignored --nocapture`
+#[test]
+#[ignore = "a table, not a check: the checks are the floorless_* and no_legs_* tests"]
+fn floorless_table() -> Result<()> {
+    let params = ScanParams::default();
+    for (species, build, seed, extra) in table_animals() {
+        let sp: Species = species.parse().map_err(anyhow::Error::msg)?;
+        let name = if build.is_empty() { "mesh cow" } else { build };
+        let (views, truth) = rig_with(species, build, seed, &extra)?;
+        let dir = tmp()?;
+        let with_floor = scan_files(
+            &write_views(dir.path(), &views, &Rigid::identity())?,
+            sp,
+            GroundHint::None,
+            &params,
+        )?;
+        let show = |label: &str, r: &Result<ScanResult, _>| match r {
+            Ok(r) => {
+                let r: &ScanResult = r;
+                let cells: Vec<String> = dims(&r.body_size())
+                    .into_iter()
+                    .zip(dims(&with_floor.body_size()))
+                    .zip(truth_dims(&truth))
+                    .map(|(((n, a), (_, b)), t)| {
+                        format!("{}={:+.2}", &n[..n.len() - 2], 100.0 * (a - b) / t)
+                    })
+                    .collect();
+                println!(
+                    "{name} {label}: {} conf {:.2}: {}",
+                    r.grounded.source.name(),
+                    r.measurement.confidence,
+                    cells.join(" ")
+                );
+                if std::env::var_os("FLOORLESS_NOTES").is_some() {
+                    for n in &r.measurement.notes {
+                        println!("    {n}");
+                    }
+                }
+            }
+            Err(e) => println!("{name} {label}: {e}"),
+        };
+        let cells: Vec<String> = dims(&with_floor.body_size())
+            .into_iter()
+            .zip(truth_dims(&truth))
+            .map(|((n, a), t)| format!("{}={:+.2}", &n[..n.len() - 2], 100.0 * (a - t) / t))
+            .collect();
+        println!("{name} floor - truth: {}", cells.join(" "));
+        for (k, w) in [
+            z_down(),
+            random_rigid(41),
+            random_rigid(42),
+            random_rigid(43),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let pts = fused(&views, w, Label::is_animal);
+            let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
+            let r = scan_points(&points, 1, sp, GroundHint::None, &params);
+            show(&format!("floorless {k}"), &r);
+            if let Ok(r) = &r {
+                let (angle, offset) = plane_error(r.grounded.plane_world, world_floor(w));
+                println!(
+                    "    ground {angle:.3} deg, {:.1} mm off the floor",
+                    1e3 * offset
+                );
+            }
+            let pts = fused(&views, w, |l| l.is_animal() && l != Label::Leg);
+            let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
+            let r = scan_points(&points, 1, sp, GroundHint::Plane(world_floor(w)), &params);
+            show(&format!("legless {k}"), &r);
+        }
+    }
     Ok(())
 }
