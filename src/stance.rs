@@ -603,18 +603,18 @@ const MIRROR_ROUNDS: usize = 40;
 /// First step of the search in roll and yaw, degrees (halved when no step improves).
 const MIRROR_STEP_DEG: f64 = 4.0;
 /// A reflected point costs at most this distance (metres) to its nearest point.
-const MIRROR_CAP_M: f64 = 0.05;
+pub const MIRROR_CAP_M: f64 = 0.05;
 /// The mirror plane may turn the up direction by at most this much (degrees); a larger
 /// turn means the body was not symmetric enough to tell.
-const MAX_MIRROR_TURN_DEG: f64 = 15.0;
+pub const MAX_MIRROR_TURN_DEG: f64 = 15.0;
 
 /// The animal's left/right mirror plane `(m, c)` (unit normal `m` across the body,
 /// `m . p = c` on the plane) from the points of `body` higher than half `height` above
-/// `plane`: starting from the upper body's narrowest horizontal direction, each point is
-/// reflected across the plane, paired with its nearest point (pairs farther than
-/// [`MIRROR_PAIR`] median distances are left out: a part seen on one side only) and the
-/// plane is refitted to the pairs: its normal the main direction of the pairs'
-/// differences, through their midpoints. `None` for fewer than 50 upper points.
+/// `plane`: starting from the upper body's narrowest horizontal direction through its
+/// centroid, the plane's roll about the body's long axis, its yaw about up and its
+/// offset are searched, coordinate by coordinate on shrinking steps, for the least mean
+/// distance of each reflected point to its nearest point (capped at [`MIRROR_CAP_M`]: a
+/// part seen on one side only costs the cap). `None` for fewer than 50 upper points.
 pub fn mirror_plane(
     body: &[[f32; 3]],
     plane: [f64; 4],

@@ -36,10 +36,12 @@ struct Options {
     params: MeasureParams,
     frames: usize,
     rate_hz: f64,
-    pose_error: accuracy::PoseError,
+    /// Rig: the later cameras' poses perturbed by this and refined by ICP (None: the
+    /// known poses are merged as they are).
+    pose_error: Option<accuracy::PoseError>,
 }
 
-const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ] [--pose-error M,DEG]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--pick classifier|largest] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --pose-error M,DEG  rig: the cameras after the first are this far (m) and turned (degrees) off their true poses before ICP refines them (default 0.015,1)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it\n  --pick P         frame, sequence: the animal's cluster is the one the classifier accepts (classifier, default) or the largest (largest: no classifier); rig: always the largest";
+const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ] [--pose-error M,DEG]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--pick classifier|largest] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --pose-error M,DEG  rig: the cameras after the first are this far (m) and turned (degrees) off their true poses, then ICP refines them (e.g. 0.015,1; without it the known poses are merged as they are)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it\n  --pick P         frame, sequence: the animal's cluster is the one the classifier accepts (classifier, default) or the largest (largest: no classifier); rig: always the largest";
 
 fn options() -> Result<Options, String> {
     let cl = args::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
@@ -55,7 +57,7 @@ fn options() -> Result<Options, String> {
         params: MeasureParams::default(),
         frames: 15,
         rate_hz: 25.0,
-        pose_error: accuracy::PoseError::default(),
+        pose_error: None,
     };
     let mut it = cl.args.into_iter();
     while let Some(a) = it.next() {
@@ -103,10 +105,10 @@ fn options() -> Result<Options, String> {
                     .map_err(|_| format!("--pose-error: '{v}' is not two numbers M,DEG"))?;
                 match parts[..] {
                     [m, deg] if m.is_finite() && m >= 0.0 && deg.is_finite() && deg >= 0.0 => {
-                        o.pose_error = accuracy::PoseError {
+                        o.pose_error = Some(accuracy::PoseError {
                             translation_m: m,
                             rotation_deg: deg,
-                        }
+                        })
                     }
                     _ => return Err(format!("--pose-error: '{v}' is not two numbers M,DEG >= 0")),
                 }
@@ -190,8 +192,8 @@ fn main() -> ExitCode {
                     surfaces.push(s);
                     out
                 })
-            } else if o.mode == Mode::Rig {
-                accuracy::run_rig_refined(&case, &o.pose_error, &o.params, &o.range).map(|r| {
+            } else if let (Mode::Rig, Some(pose_error)) = (o.mode, &o.pose_error) {
+                accuracy::run_rig_refined(&case, pose_error, &o.params, &o.range).map(|r| {
                     if o.verbose {
                         println!("{species} {i}: {}", rig_line(&r));
                     }
@@ -294,8 +296,8 @@ fn main() -> ExitCode {
             o.frames
         );
     }
-    if !rigs.is_empty() {
-        print_rig_summary(&rigs, &o.pose_error);
+    if let (false, Some(pose_error)) = (rigs.is_empty(), &o.pose_error) {
+        print_rig_summary(&rigs, pose_error);
     }
     let mut ms: Vec<f64> = outcomes.iter().map(|x| x.measure_ms).collect();
     ms.sort_by(f64::total_cmp);

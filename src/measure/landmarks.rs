@@ -473,9 +473,21 @@ pub fn measure_points(
             .map(|q| frame.to_ground(&[s, q[0], q[1]]))
             .collect()
     };
+    // A section whose points run down to its lower cut holds something below the trunk
+    // there (a leg, or the legs of every pose of a walk): its lowest points are the cut,
+    // not the chest floor, which is then not seen (and the depth not used to place the
+    // ends).
+    let cut_z = super::profile::LEG_BAND[1] * height;
+    let reaches_cut = chest.iter().any(|p| p[1] < cut_z + params.band_m);
+    if reaches_cut && chest.len() >= MIN_SECTION_POINTS {
+        notes.push(
+            "chest floor not seen: the girth section runs down to the leg band (a leg in the section)"
+                .into(),
+        );
+    }
     if chest.len() >= MIN_SECTION_POINTS {
         let flipped: Vec<[f64; 2]> = chest.iter().map(|p| [p[0], -p[1]]).collect();
-        if let Some(([t, z], _, inside)) = cap_vertex(&flipped, cap) {
+        if let Some(([t, z], _, inside)) = cap_vertex(&flipped, cap).filter(|_| !reaches_cut) {
             chest_floor_z = -z;
             chest_floor = Some([girth_s, t, -z]);
             floor_seen = inside;

@@ -131,7 +131,12 @@ pub fn trunk_legs(body: &[Sz], height: f64) -> Option<TrunkLegs> {
     } else {
         (a + FRONT_FROM_END * length, b - HIND_FROM_END * length)
     };
-    let [lo_j, hi_j] = junctions(body, (a, b), height);
+    let [lo_j, hi_j] = match junctions(body, (a, b), height) {
+        // Two junctions nearer than legs stand (as the leg columns must be: a fifth of the
+        // height apart) are not the legs' (a trunk seen in part): neither is used.
+        [Some(l), Some(h)] if h.centre() - l.centre() < MIN_JUNCTION_GAP * height => [None, None],
+        found => found,
+    };
     let (front_j, hind_j) = if head_sign > 0.0 {
         (hi_j, lo_j)
     } else {
@@ -146,6 +151,10 @@ pub fn trunk_legs(body: &[Sz], height: f64) -> Option<TrunkLegs> {
         found: [front_j.is_some(), hind_j.is_some()],
     })
 }
+
+/// Front and hind junctions at least this far apart along the body (fraction of the
+/// animal's height; the leg columns' own rule).
+pub const MIN_JUNCTION_GAP: f64 = 0.2;
 
 /// A junction's notch rises at least this far (fraction of the animal's height) above
 /// the underside's lower hull.
