@@ -248,6 +248,30 @@ pub struct RangeSetup {
     pub pick: Pick,
 }
 
+/// Camera `k`'s frame of `scene` from `pose` (its noise drawn from the case's seed and
+/// `k`), through the filter chain (the range correction first when `range` has one).
+fn camera_view(
+    renderer: &Renderer,
+    scene: &Scene,
+    sensor: &SensorModel,
+    case: &Case,
+    range: &RangeSetup,
+    k: usize,
+    pose: &Pose,
+) -> Result<Cloud, String> {
+    let raw = renderer
+        .render(scene, pose, sensor, mix(case.noise_seed, k as u64))
+        .into_cloud()
+        .map_err(|e| e.to_string())?;
+    let max_range =
+        (pose.position.y.abs().max(pose.position.z) + 0.6 * case.dims.withers_height) as f32;
+    let mut stages = chain(max_range);
+    if let Some(c) = &range.correction {
+        stages.stages.insert(0, Stage::RangeCorrection(c.clone()));
+    }
+    stages.apply(&raw).map_err(|e| e.to_string())
+}
+
 /// Fits the range correction of a camera with `range_scale`, as `calibrate` does: two
 /// frames of the simulator's calibration layout seen from the default camera pose,
 /// the targets described by `targets` (the text of
@@ -306,17 +330,7 @@ pub fn run_with(
     let mut merged: Vec<[f32; 3]> = Vec::new();
     let mut single: Option<Cloud> = None;
     for (k, pose) in poses.iter().enumerate() {
-        let raw = renderer
-            .render(&scene, pose, &sensor, mix(case.noise_seed, k as u64))
-            .into_cloud()
-            .map_err(|e| e.to_string())?;
-        let max_range =
-            (pose.position.y.abs().max(pose.position.z) + 0.6 * case.dims.withers_height) as f32;
-        let mut stages = chain(max_range);
-        if let Some(c) = &range.correction {
-            stages.stages.insert(0, Stage::RangeCorrection(c.clone()));
-        }
-        let filtered = stages.apply(&raw).map_err(|e| e.to_string())?;
+        let filtered = camera_view(&renderer, &scene, &sensor, case, range, k, pose)?;
         match mode {
             Mode::Frame | Mode::Sequence => single = Some(filtered),
             Mode::Rig => merged.extend(to_barn(&filtered, pose)),
@@ -869,17 +883,7 @@ pub fn run_rig_refined(
     let mut errors = Vec::new();
     let mut drawn = Vec::new();
     for (k, pose) in poses.iter().enumerate() {
-        let raw = renderer
-            .render(&scene, pose, &sensor, mix(case.noise_seed, k as u64))
-            .into_cloud()
-            .map_err(|e| e.to_string())?;
-        let max_range =
-            (pose.position.y.abs().max(pose.position.z) + 0.6 * case.dims.withers_height) as f32;
-        let mut stages = chain(max_range);
-        if let Some(c) = &range.correction {
-            stages.stages.insert(0, Stage::RangeCorrection(c.clone()));
-        }
-        let filtered = stages.apply(&raw).map_err(|e| e.to_string())?;
+        let filtered = camera_view(&renderer, &scene, &sensor, case, range, k, pose)?;
         let in_barn = to_barn(&filtered, pose);
         let e = if k == 0 {
             nalgebra::Isometry3::identity()
