@@ -45,7 +45,7 @@ use crate::camera::shapes::Shape;
 use crate::camera::shapes::Vec3;
 use crate::camera::sim::{SimConfig, Simulator};
 use crate::camera::truth;
-use crate::camera::truth::Truth;
+use crate::camera::truth::{Body, Truth};
 use crate::classify::pick::Pick;
 use crate::cloud::Cloud;
 use crate::filter::{Chain, CropParams, RangeCorrection, Stage, StatisticalParams, VoxelParams};
@@ -248,6 +248,32 @@ pub struct RangeSetup {
     pub pick: Pick,
 }
 
+/// The case's animal standing on a floor, alone, with its truth.
+fn standing_scene(case: &Case) -> Result<(Scene, Body, Truth), String> {
+    let mut scene = Scene::new();
+    scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
+    let body = add_styled_animal(
+        &mut scene,
+        case.species,
+        &case.dims,
+        &case.style,
+        &case.placement,
+    );
+    let truth = truth::measure(&scene, &body).map_err(|e| e.to_string())?;
+    Ok((scene, body, truth))
+}
+
+impl RangeSetup {
+    /// The simulated sensor with this setup's range scale.
+    fn sensor(&self) -> SensorModel {
+        let mut sensor = SensorModel::default();
+        if let Some(scale) = self.range_scale {
+            sensor.range_scale = scale;
+        }
+        sensor
+    }
+}
+
 /// Camera `k`'s frame of `scene` from `pose` (its noise drawn from the case's seed and
 /// `k`), through the filter chain (the range correction first when `range` has one).
 fn camera_view(
@@ -312,21 +338,9 @@ pub fn run_with(
         return run_sequence(case, &Walk::of(case), params, range).map(|s| s.outcome);
     }
     let poses = cameras(mode, case.dims.withers_height);
-    let mut scene = Scene::new();
-    scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
-    let body = add_styled_animal(
-        &mut scene,
-        case.species,
-        &case.dims,
-        &case.style,
-        &case.placement,
-    );
-    let truth = truth::measure(&scene, &body).map_err(|e| e.to_string())?;
+    let (scene, _, truth) = standing_scene(case)?;
     let renderer = Renderer::new(CameraModel::o3d303());
-    let mut sensor = SensorModel::default();
-    if let Some(scale) = range.range_scale {
-        sensor.range_scale = scale;
-    }
+    let sensor = range.sensor();
     let mut merged: Vec<[f32; 3]> = Vec::new();
     let mut single: Option<Cloud> = None;
     for (k, pose) in poses.iter().enumerate() {
@@ -522,10 +536,7 @@ pub fn run_sequence(
     walk.gait.validate()?;
     let pose = cameras(Mode::Sequence, case.dims.withers_height)[0];
     let renderer = Renderer::new(CameraModel::o3d303());
-    let mut sensor = SensorModel::default();
-    if let Some(scale) = range.range_scale {
-        sensor.range_scale = scale;
-    }
+    let sensor = range.sensor();
     let max_range =
         (pose.position.y.abs().max(pose.position.z) + 0.6 * case.dims.withers_height) as f32;
     let mut stages = chain(max_range);
@@ -858,26 +869,14 @@ pub fn run_rig_refined(
     use crate::register::IcpParams;
     use nalgebra::Point3;
     let poses = cameras(Mode::Rig, case.dims.withers_height);
-    let mut scene = Scene::new();
-    scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
-    let body = add_styled_animal(
-        &mut scene,
-        case.species,
-        &case.dims,
-        &case.style,
-        &case.placement,
-    );
-    let truth = truth::measure(&scene, &body).map_err(|e| e.to_string())?;
+    let (scene, body, truth) = standing_scene(case)?;
     let shapes: Vec<Shape> = body
         .parts
         .iter()
         .map(|&k| scene.objects()[k].shape.clone())
         .collect();
     let renderer = Renderer::new(CameraModel::o3d303());
-    let mut sensor = SensorModel::default();
-    if let Some(scale) = range.range_scale {
-        sensor.range_scale = scale;
-    }
+    let sensor = range.sensor();
     let mut known: Vec<Vec<[f32; 3]>> = Vec::new();
     let mut given: Vec<Vec<[f32; 3]>> = Vec::new();
     let mut errors = Vec::new();
