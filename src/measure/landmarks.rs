@@ -10,7 +10,10 @@
 //! 5. withers and hips: the 2nd highest point in windows about the front and hind legs;
 //!    the back: the same about their midpoint;
 //! 6. the girth section just behind the front legs (half a leg thickness behind their
-//!    rear edge): chest floor (2nd lowest point), chest depth (withers minus floor),
+//!    rear edge): chest floor (the vertex of the parabola through the lowest points;
+//!    for the reported depth, when the section was seen from both sides, the bottom of
+//!    the ellipse through its lower half, [`super::section::ellipse_floor`]), chest
+//!    depth (withers minus floor),
 //!    chest width (lateral extent, when both sides were seen), heart girth (convex hull
 //!    perimeter; one side seen: completed by mirroring across the dorsal midline, see
 //!    [`super::section`]);
@@ -31,7 +34,7 @@ use super::profile::{
     cap_top, cap_top_beyond, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
     Column, Sz,
 };
-use super::section::{convex_hull, coverage, mirror_completed, smooth_perimeter};
+use super::section::{convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter};
 use super::{
     weight, BodyAxis, Landmark, Landmarks, MeasureError, MeasureParams, Measurement, SectionLoop,
     Species, P3,
@@ -106,10 +109,17 @@ fn side_extremes(section: &[[f64; 2]], cap: f64) -> Option<(f64, f64)> {
     Some((t_lo, t_hi))
 }
 
-/// A tenth of a section's lateral half extent: the depth of its side caps.
+/// Depth of a section's side caps, fraction of its lateral half extent. The side walls
+/// of a trunk are nearly vertical about their widest point (the rump's squarer than the
+/// chest), so a cap much shallower than this holds a few millimetres of wall, where the
+/// noise decides the parabola and its vertex is seldom found among the points; a much
+/// deeper one reaches where the wall curves in and the parabola no longer fits it.
+const SIDE_CAP: f64 = 0.15;
+
+/// [`SIDE_CAP`] of a section's lateral half extent: the depth of its side caps.
 fn side_cap(section: &[[f64; 2]]) -> f64 {
     let t = || section.iter().map(|p| p[0]);
-    0.1 * 0.5 * (kth_largest(t(), 2) - kth_smallest(t(), 2))
+    SIDE_CAP * 0.5 * (kth_largest(t(), 2) - kth_smallest(t(), 2))
 }
 
 /// The body frame: ground point `centre`, unit `forward` (towards the head) and `left`.
@@ -485,6 +495,9 @@ pub fn measure_points(
                 .into(),
         );
     }
+    // The chest floor of the reported depth: seen from both sides (the rig's side views
+    // graze the underside), the bottom of the ellipse through the section's lower half.
+    let mut depth_floor = None;
     if chest.len() >= MIN_SECTION_POINTS {
         let flipped: Vec<[f64; 2]> = chest.iter().map(|p| [p[0], -p[1]]).collect();
         if let Some(([t, z], _, inside)) = cap_vertex(&flipped, cap).filter(|_| !reaches_cut) {
@@ -494,6 +507,12 @@ pub fn measure_points(
             floor_t = inside.then_some(t);
         }
         let cover = coverage(&chest);
+        if floor_seen && cover >= params.both_sides_coverage {
+            depth_floor = ellipse_floor(&chest);
+            if let Some([t, z]) = depth_floor {
+                chest_floor = Some([girth_s, t, z]);
+            }
+        }
         let sides = side_extremes(&chest, side_cap(&chest));
         if let (Some((t_lo, t_hi)), true) = (sides, cover >= params.both_sides_coverage) {
             chest_width = t_hi - t_lo;
@@ -532,17 +551,21 @@ pub fn measure_points(
         ));
     }
     // The depth places the point of shoulder and the pin bone even when the chest floor
-    // was only seen on one side; reported only when the floor was seen as a minimum.
+    // was only seen on one side; reported only when the floor was seen as a minimum on
+    // a section seen from both sides, and bridged by the ellipse.
     let chest_depth = withers_z - chest_floor_z;
-    let chest_depth_seen = if floor_seen {
-        chest_depth
-    } else {
-        if chest_depth.is_finite() {
-            notes.push(
-                "chest_depth not observable: the chest floor was not seen on both sides of its lowest point".into(),
-            );
+    let chest_depth_seen = match depth_floor {
+        Some([_, z]) => withers_z - z,
+        None => {
+            if chest_depth.is_finite() {
+                notes.push(if floor_seen {
+                    "chest_depth not observable: the girth section's underside was not bridged by an ellipse from both sides".into()
+                } else {
+                    "chest_depth not observable: the chest floor was not seen on both sides of its lowest point".into()
+                });
+            }
+            f64::NAN
         }
-        f64::NAN
     };
 
     // 7. Rump section, above the underside of the trunk just ahead of the hind legs.

@@ -114,6 +114,106 @@ pub fn mirror_completed(points: &[[f64; 2]], floor_t: Option<f64>) -> Option<(Ve
     Some((out, t_mid))
 }
 
+/// Fraction of a section's seen height, from its lowest point up, whose points
+/// [`ellipse_floor`] fits.
+pub const FLOOR_FIT_HEIGHT: f64 = 0.5;
+
+/// Furthest [`ellipse_floor`] may place the floor below the section's lowest seen
+/// points, fraction of the seen height: a wider unseen gap is not bridged.
+pub const FLOOR_REACH: f64 = 0.12;
+
+/// The lowest point `(t, z)` of a section whose underside was not seen between two side
+/// views: the bottom of the ellipse (axes along `t` and `z`) fitted to the lower
+/// [`FLOOR_FIT_HEIGHT`] of the section. `None` unless the fit is an ellipse whose
+/// bottom has seen points on both of its sides and lies at most [`FLOOR_REACH`] below
+/// the lowest of them (and not above them, but for 2 % of the seen height of noise).
+///
+/// The views of a rig graze the underside of the chest, and its lowest points stop a
+/// few centimetres above the floor. A parabola fitted to the points about the bottom
+/// places its vertex too low there (the section steepens away from its bottom, the
+/// parabola does not); an ellipse follows the section's curvature from the bottom up
+/// to its widest point. The fit is algebraic, `t^2 + A t + B z^2 + C z + D = 0` by
+/// least squares, trimmed twice at three robust deviations (1.4826 MAD).
+pub fn ellipse_floor(points: &[[f64; 2]]) -> Option<[f64; 2]> {
+    use nalgebra::{Matrix4, Vector4};
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let height = hi[1] - lo[1];
+    if !(height > 0.0 && hi[0] > lo[0]) {
+        return None;
+    }
+    let lower: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|p| p[1] <= lo[1] + FLOOR_FIT_HEIGHT * height)
+        .collect();
+    if lower.len() < 12 {
+        return None;
+    }
+    // Centred and scaled for a well-conditioned system.
+    let n = lower.len() as f64;
+    let c = [
+        lower.iter().map(|p| p[0]).sum::<f64>() / n,
+        lower.iter().map(|p| p[1]).sum::<f64>() / n,
+    ];
+    let scale = 0.5 * (hi[0] - lo[0]);
+    let rows: Vec<(Vector4<f64>, f64)> = lower
+        .iter()
+        .map(|p| {
+            let (u, w) = ((p[0] - c[0]) / scale, (p[1] - c[1]) / scale);
+            (Vector4::new(u, w * w, w, 1.0), -u * u)
+        })
+        .collect();
+    let solve = |keep: &[bool]| -> Option<Vector4<f64>> {
+        let mut a = Matrix4::<f64>::zeros();
+        let mut b = Vector4::<f64>::zeros();
+        let mut used = 0;
+        for ((x, y), k) in rows.iter().zip(keep) {
+            if *k {
+                a += x * x.transpose();
+                b += x * *y;
+                used += 1;
+            }
+        }
+        if used < 8 {
+            return None;
+        }
+        a.cholesky().map(|ch| ch.solve(&b))
+    };
+    let mut keep = vec![true; rows.len()];
+    let mut coef = solve(&keep)?;
+    for _ in 0..2 {
+        let res: Vec<f64> = rows.iter().map(|(x, y)| (x.dot(&coef) - y).abs()).collect();
+        let mut sorted = res.clone();
+        let mid = sorted.len() / 2;
+        let median = *sorted.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let limit = 3.0 * 1.4826 * median.max(1e-9);
+        keep = res.iter().map(|r| *r <= limit).collect();
+        coef = solve(&keep)?;
+    }
+    let (a, b, cz, d) = (coef[0], coef[1], coef[2], coef[3]);
+    if !(b > 0.0) {
+        return None;
+    }
+    // (u - u0)^2 + B (w - w0)^2 = r: the half depth is sqrt(r / B).
+    let (u0, w0) = (-0.5 * a, -0.5 * cz / b);
+    let r = u0 * u0 + b * w0 * w0 - d;
+    if !(r > 0.0) {
+        return None;
+    }
+    let floor = [c[0] + scale * u0, c[1] + scale * (w0 - (r / b).sqrt())];
+    let seen_left = lower.iter().any(|p| p[0] < floor[0]);
+    let seen_right = lower.iter().any(|p| p[0] > floor[0]);
+    let lowest = crate::measure::profile::kth_smallest(lower.iter().map(|p| p[1]), 2);
+    let bridged = floor[1] <= lowest + 0.02 * height && floor[1] >= lowest - FLOOR_REACH * height;
+    (seen_left && seen_right && bridged && floor.iter().all(|v| v.is_finite())).then_some(floor)
+}
+
 /// Harmonics of the radial fit of [`smooth_perimeter`].
 pub const HARMONICS: usize = 6;
 
@@ -255,6 +355,32 @@ mod tests {
         );
         assert!((raw - want) / want > 0.01);
         assert!(smooth_perimeter(&pts[..5]).is_none());
+    }
+
+    #[test]
+    fn ellipse_floor_bridges_an_unseen_underside() {
+        use std::f64::consts::PI;
+        let (a, b) = (0.25, 0.35);
+        // Seen all round but 25 degrees either side of the bottom, +-4 mm radial noise.
+        let pts: Vec<[f64; 2]> = (0..800)
+            .map(|k| {
+                let t = -PI / 2.0
+                    + 25f64.to_radians()
+                    + (2.0 * PI - 50f64.to_radians()) * k as f64 / 799.0;
+                let n = 0.004 * ((k as f64 * 7.31).sin());
+                [0.05 + (a + n) * t.cos(), 1.0 + (b + n) * t.sin()]
+            })
+            .collect();
+        let lowest = pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+        let want = 1.0 - b;
+        assert!(lowest - want > 0.02, "the bottom is not seen");
+        let [t, z] = ellipse_floor(&pts).expect("bridged");
+        assert!((z - want).abs() < 0.003, "{z} vs {want}");
+        assert!((t - 0.05).abs() < 0.01, "{t}");
+        // One side only (t > 0.05): the bottom has no seen points on its other side.
+        let half: Vec<[f64; 2]> = pts.iter().copied().filter(|p| p[0] > 0.06).collect();
+        assert!(ellipse_floor(&half).is_none());
+        assert!(ellipse_floor(&pts[..5]).is_none());
     }
 
     #[test]
