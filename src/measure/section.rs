@@ -197,13 +197,13 @@ pub fn ellipse_floor(points: &[[f64; 2]]) -> Option<[f64; 2]> {
         coef = solve(&keep)?;
     }
     let (a, b, cz, d) = (coef[0], coef[1], coef[2], coef[3]);
-    if !(b > 0.0) {
+    if b.is_nan() || b <= 0.0 {
         return None;
     }
     // (u - u0)^2 + B (w - w0)^2 = r: the half depth is sqrt(r / B).
     let (u0, w0) = (-0.5 * a, -0.5 * cz / b);
     let r = u0 * u0 + b * w0 * w0 - d;
-    if !(r > 0.0) {
+    if r.is_nan() || r <= 0.0 {
         return None;
     }
     let floor = [c[0] + scale * u0, c[1] + scale * (w0 - (r / b).sqrt())];
