@@ -686,8 +686,8 @@ pub fn measure_points(
     let mut shoulder = None;
     if withers_z.is_finite() && chest_depth.is_finite() {
         // The front from low on the chest up towards the withers; the neck shows as a
-        // forward jump of the outline, more than a tenth of the leg base ahead of every
-        // band below, for two bands in a row.
+        // forward jump of the outline, more than a tenth of the leg base ahead of the
+        // chest's bands below, in two bands at most two apart.
         let runs = runs_of(
             chest_floor_z + FRONT_FROM * chest_depth,
             withers_z - 0.1 * chest_depth,
@@ -696,34 +696,52 @@ pub fn measure_points(
         let reach_of = |r: &Vec<Sz>| r.last().map_or(f64::NEG_INFINITY, |p| p[0]);
         let reach: Vec<f64> = runs.iter().map(|r| reach_of(&r.1)).collect();
         // The neck: the outline comes forward, more than a tenth of the leg base ahead
-        // of every band a tenth of the chest depth or more below, in two bands in a row
-        // (the chest's front rises more slowly; a neck that leaves the chest gradually
-        // is caught as well as one that juts out).
+        // of the chest's bands a tenth of the chest depth or more below, in two bands at
+        // most two apart (the chest's front rises more slowly; a neck that leaves the
+        // chest gradually is caught as well as one that juts out).
         let jump = 0.1 * base;
         let lag = ((0.1 * chest_depth / band).round() as usize).max(2);
-        let below_max = |i: usize| {
-            reach[..=(i - lag)]
-                .iter()
-                .copied()
-                .fold(f64::NEG_INFINITY, f64::max)
-        };
-        let ahead = |i: usize| i >= lag && i < reach.len() && reach[i] - below_max(i) > jump;
-        let neck_at =
-            (lag..reach.len()).find(|&i| ahead(i) && (ahead(i + 1) || i + 1 == reach.len()));
+        // A band is ahead when it reaches more than `jump` beyond every band at least
+        // `lag` below that was not itself ahead: a single band that catches the neck
+        // through a gap in the sparse rows of one view does not raise the chest's front
+        // for the bands above it.
+        let mut ahead = vec![false; reach.len()];
+        let mut chest_max = vec![f64::NEG_INFINITY; reach.len()];
+        let mut running = f64::NEG_INFINITY;
+        for i in 0..reach.len() {
+            if i >= lag {
+                if !ahead[i - lag] {
+                    running = running.max(reach[i - lag]);
+                }
+                chest_max[i] = running;
+                ahead[i] = reach[i] - running > jump;
+            }
+        }
+        // The neck: the first band ahead that another band ahead follows within two
+        // bands, or one of the last two bands.
+        let neck_at = (lag..reach.len())
+            .find(|&i| ahead[i] && (i + 2 >= reach.len() || ahead[i + 1] || ahead[i + 2]));
         // The chest's front ends below the neck's first bands: those already clearly
-        // ahead of the chest below, and one more (it may hold a few neck points).
-        let chest_front = match neck_at {
+        // ahead of the chest below, and one more (it may hold a few neck points); a
+        // lone band ahead below them is the neck seen through a gap, not chest.
+        let end = match neck_at {
             Some(i) => {
-                let m = below_max(i);
+                let m = chest_max[i];
                 let mut e = i;
                 while e > 0 && reach[e - 1] > m + 0.25 * jump {
                     e -= 1;
                 }
-                &runs[..e.saturating_sub(1)]
+                e.saturating_sub(1)
             }
-            None => &runs[..],
+            None => runs.len(),
         };
-        if let Some((b, n, at_end)) = end_vertex(chest_front) {
+        let chest_front: Vec<(f64, Vec<Sz>)> = runs[..end]
+            .iter()
+            .zip(&ahead)
+            .filter(|(_, a)| !**a)
+            .map(|(r, _)| r.clone())
+            .collect();
+        if let Some((b, n, at_end)) = end_vertex(&chest_front) {
             if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
                 notes.push(
                     "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
