@@ -105,7 +105,9 @@ fn one_side_frame_measures_heights_and_leaves_widths_nan() {
             ("chest_depth", 0.12, 9),
             ("chest_width", f64::NAN, 9),
             ("rump_width", f64::NAN, 9),
-            ("body_length", 0.09, 5),
+            // 3.2 % on these animals: each end is read short from one side (see
+            // FRAME_LENGTH_MAX_ERROR); the goal, 1.5 %, is not met yet.
+            ("body_length", 0.04, 5),
             ("heart_girth", 0.2, 9),
         ],
     );
@@ -116,6 +118,54 @@ fn one_side_frame_measures_heights_and_leaves_widths_nan() {
         assert!(m.confidence < 0.8, "one side only lowers the confidence");
     }
     never_silently_wrong(&outcomes);
+    length_right_or_nan(&outcomes);
+}
+
+/// Largest relative error of a body length from one side frame. The view grazes the
+/// point of shoulder and the pin bone, so each end is read a few centimetres short (the
+/// README's frame table: 3-5 % short on average, at most 8.8 % on seed 9001); a length
+/// beyond this bound (the point of shoulder found on the neck was 17-34 % long) must be
+/// NaN instead.
+const FRAME_LENGTH_MAX_ERROR: f64 = 0.1;
+
+/// Every body length that is not NaN is within [`FRAME_LENGTH_MAX_ERROR`] of the
+/// truth, and every one that is NaN lowered the confidence.
+fn length_right_or_nan(outcomes: &[Outcome]) {
+    for o in outcomes {
+        let m = o.measured.as_ref().expect("measured");
+        let (truth, got) = (o.truth.body_length, m.body_length_m);
+        if got.is_finite() {
+            assert!(
+                (got / truth - 1.0).abs() <= FRAME_LENGTH_MAX_ERROR,
+                "{} {}: body length {got:.3} m against {truth:.3} m ({:+.1}%), not NaN",
+                o.case.species,
+                o.case.build,
+                100.0 * (got / truth - 1.0)
+            );
+        } else {
+            assert!(m.confidence < 0.8, "body length NaN lowers the confidence");
+        }
+    }
+}
+
+/// One side frame of the animals whose point of shoulder was once found on the neck
+/// (seed 9001: cattle 4 and 13, sheep 9; with the loft trunk sheep 15): the neck met
+/// the chest's front through a gap in one band first, which raised the chest's front
+/// for the bands above. Their body length is within the bound or NaN.
+#[test]
+fn one_side_frame_body_length_is_right_or_nan() {
+    let params = MeasureParams::default();
+    let mut outcomes = Vec::new();
+    for (species, trunk, index) in [
+        (Species::Cattle, Trunk::Ellipsoids, 4),
+        (Species::Cattle, Trunk::Ellipsoids, 13),
+        (Species::Sheep, Trunk::Ellipsoids, 9),
+        (Species::Sheep, Trunk::Loft, 15),
+    ] {
+        let case = accuracy::case_of(species, trunk, 9001, index);
+        outcomes.push(accuracy::run(&case, Mode::Frame, &params).expect("the chain runs"));
+    }
+    length_right_or_nan(&outcomes);
 }
 
 /// Largest relative error of a width or girth measured from one side only (the far
