@@ -33,9 +33,12 @@
 //!    on which the measurer finds no legs is refused with the `--up`/`--ground` error.
 //!    The outlier filter thins the sparse hoof bottoms away, so the plane is then moved
 //!    (along its normal) onto the soles of the unfiltered points
-//!    ([`crate::stance::on_soles`]). Not exact yet: the tilt is up to about 3 degrees off,
-//!    so heights are 0.3 to 2 percentage points off the floor measurement (bull withers
-//!    0.34, hips 1.0 in `tests/scan.rs`; goal 0.5).
+//!    ([`crate::stance::on_soles`]) and turned by the animal's mirror plane and its
+//!    front and hind soles ([`crate::stance::by_symmetry`]). When no stance is found, the
+//!    contacts are looked for again in a slab twice as deep, in cells half as large (thin
+//!    legs whose feet the filters thinned unequally). Not exact yet: the tilt is 0.15 to
+//!    0.94 degrees off, so heights are up to 2.5 percentage points off the floor
+//!    measurement (goal 0.5; `floorless_table` in `tests/scan.rs`).
 //! 3. **Given.** `--ground a,b,c,d` is the ground plane in the world frame (its normal is
 //!    turned towards the animal, whichever sign it was given with). `--up x,y,z` is the up
 //!    direction: a floor is looked for with its normal within 10° of it (`floor` when
@@ -1060,7 +1063,26 @@ pub fn find_ground(
         } else {
             // No floor and no hint: the plane the animal stands on (crate::stance).
             let animal_pts: Vec<[f32; 3]> = animal.iter().map(|&i| pts[i]).collect();
-            match standing_plane(&animal_pts, None, &StanceParams::default()) {
+            // Thin legs (a lamb's) lose unequal parts of their feet to the filters: when
+            // no stance is found, the contacts are looked for in a slab twice as deep,
+            // grouped in cells half as large.
+            let fine = StanceParams {
+                contact: 2.0 * StanceParams::default().contact,
+                contact_cell: 0.5 * StanceParams::default().contact_cell,
+                ..StanceParams::default()
+            };
+            let stance = standing_plane(&animal_pts, None, &StanceParams::default()).or_else(|| {
+                let s = standing_plane(&animal_pts, None, &fine);
+                if s.is_some() {
+                    notes.push(format!(
+                        "stance found in a contact slab of {:.0}% of the animal's extent, contacts in {:.0} mm cells",
+                        100.0 * fine.contact,
+                        1e3 * fine.contact_cell
+                    ));
+                }
+                s
+            });
+            match stance {
                 Some(s) => {
                     notes.push(format!(
                         "ground from the animal's stance: {} contacts filling {:.0}% of their hull",

@@ -710,11 +710,12 @@ pub fn mirror_plane(
 /// [`on_soles`]) turned by the animal's anatomy instead of the contacts' fit: "up" lies
 /// in the animal's left/right mirror plane ([`mirror_plane`], from the filtered `body`),
 /// which fixes the roll; the pitch about the mirror plane's normal is that of the line
-/// through the front and the hind feet's soles (the lowest point with another within
-/// [`SOLE_SUPPORT_M`] above it, of the unfiltered `raw` points in the sole band, split
-/// at the body's centroid along the axis): each pair of legs stands on the ground.
+/// through the front and the hind feet's soles (the lowest of the unfiltered `raw`
+/// points in the sole band, split at the body's centroid along the axis; when those
+/// turn the plane by more than [`MAX_MIRROR_TURN_DEG`], the lowest with another within
+/// [`SOLE_SUPPORT_M`] above it): each pair of legs stands on the ground.
 /// The height is the lower of the two soles. `None` when the mirror plane is not found,
-/// a group has no sole, or the turn exceeds [`MAX_MIRROR_TURN_DEG`].
+/// a group has no sole, or the turn exceeds [`MAX_MIRROR_TURN_DEG`] with either sole.
 pub fn by_symmetry(
     raw: &[[f32; 3]],
     body: &[[f32; 3]],
@@ -745,25 +746,37 @@ pub fn by_symmetry(
             groups[usize::from(forward.dot(&q) > centre)].push((up.dot(&q), q));
         }
     }
-    let mut soles = Vec::new();
     for g in &mut groups {
         g.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let sole = (0..g.len().saturating_sub(1))
-            .find(|&i| g[i + 1].0 - g[i].0 <= SOLE_SUPPORT_M)
-            .map(|i| g[i].1)?;
-        soles.push(sole);
     }
-    let along = soles[1] - soles[0];
-    let along = (along - m * m.dot(&along)).try_normalize(1e-9)?;
-    let new_up = (up - along * along.dot(&up)).try_normalize(1e-9)?;
-    if new_up.dot(&n) < MAX_MIRROR_TURN_DEG.to_radians().cos() {
-        return None;
-    }
-    let d = -soles
-        .iter()
-        .map(|s| new_up.dot(s))
-        .fold(f64::INFINITY, f64::min);
-    Some([new_up.x, new_up.y, new_up.z, d])
+    // A group's sole is its lowest point along the mirrored up; when those turn the
+    // plane too far (a stray point below the hooves), the lowest point with another
+    // within SOLE_SUPPORT_M above it. (Asking for that support first let the sparse
+    // hoof bottoms pick a point centimetres higher in one group than in the other: the
+    // bull's ground came out 1.2 degrees pitched.)
+    let sole = |g: &[(f64, Vector3<f64>)], supported: bool| {
+        if supported {
+            (0..g.len().saturating_sub(1))
+                .find(|&i| g[i + 1].0 - g[i].0 <= SOLE_SUPPORT_M)
+                .map(|i| g[i].1)
+        } else {
+            g.first().map(|s| s.1)
+        }
+    };
+    [false, true].into_iter().find_map(|supported| {
+        let soles = [sole(&groups[0], supported)?, sole(&groups[1], supported)?];
+        let along = soles[1] - soles[0];
+        let along = (along - m * m.dot(&along)).try_normalize(1e-9)?;
+        let new_up = (up - along * along.dot(&up)).try_normalize(1e-9)?;
+        if new_up.dot(&n) < MAX_MIRROR_TURN_DEG.to_radians().cos() {
+            return None;
+        }
+        let d = -soles
+            .iter()
+            .map(|s| new_up.dot(s))
+            .fold(f64::INFINITY, f64::min);
+        Some([new_up.x, new_up.y, new_up.z, d])
+    })
 }
 
 #[cfg(test)]
