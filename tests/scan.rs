@@ -434,7 +434,6 @@ fn scan_writes_the_animals_mesh() -> Result<()> {
 
 /// The floor cropped away, legs kept, in random frames: the ground from the hooves.
 #[test]
-#[ignore = "with the mirror-plane tilt the ground is 0.32 (cow) to 1.24 (bull) degrees off the floor (ram 0.94, ewe 0.41); lamb and mesh cow find no stance; see floorless_table"]
 fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
     for (species, build, seed) in [
         ("cattle", "bull", 4),
@@ -449,9 +448,19 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
             let pts = fused(&views, world_from_barn, Label::is_animal);
             let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
             let g = find_ground(&points, GroundHint::None, &ScanParams::default())?;
-            let (angle, offset) = plane_error(g.plane_world, world_floor(world_from_barn));
+            let floor = world_floor(world_from_barn);
+            let (angle, _) = plane_error(g.plane_world, floor);
+            // The found ground's height above the floor under the animal's centroid.
+            let c = pts
+                .iter()
+                .map(|p| Vector3::new(p[0], p[1], p[2]))
+                .sum::<Vector3<f64>>()
+                / pts.len() as f64;
+            let n = Vector3::new(g.plane_world[0], g.plane_world[1], g.plane_world[2]);
+            let foot = c - n * (n.dot(&c) + g.plane_world[3]);
+            let offset = (Vector3::new(floor[0], floor[1], floor[2]).dot(&foot) + floor[3]).abs();
             println!(
-                "{species} {build} frame {k}: {} ground, {} legs, {angle:.3} deg, {:.1} mm off",
+                "{species} {build} frame {k}: {} ground, {} legs, {angle:.3} deg, {:.1} mm off under the animal",
                 g.source.name(),
                 g.legs,
                 offset * 1e3
@@ -461,8 +470,34 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
             }
             assert_eq!(g.source, GroundSource::Hooves);
             assert!(g.legs >= 2, "{} contact groups", g.legs);
-            assert!(angle < 2.5 && offset < 0.03, "{angle} deg {offset} m");
+            // Held where they stand (0.15 to 0.41 degrees, 1 to 14 mm under the animal),
+            // not at the goal: 0.5 pp of the heights needs a few millimetres.
+            assert!(angle < 0.5 && offset < 0.02, "{angle} deg {offset} m");
         }
+    }
+    Ok(())
+}
+
+/// The bull's ground from its hooves and the lamb's (thin legs: its stance is found in
+/// the deeper contact slab) within 0.3 degrees of the floor. The soles' rule this guards:
+/// with the lowest point with support as each group's sole the bull's ground was 1.24
+/// degrees off, and the lamb found no stance at all.
+#[test]
+fn floorless_bull_and_lamb_stand_level() -> Result<()> {
+    for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "lamb", 8)] {
+        let (views, _) = rig(species, build, seed)?;
+        let world_from_barn = z_down();
+        let pts = fused(&views, &world_from_barn, Label::is_animal);
+        let points: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|v| v as f32)).collect();
+        let g = find_ground(&points, GroundHint::None, &ScanParams::default())?;
+        let (angle, _) = plane_error(g.plane_world, world_floor(&world_from_barn));
+        println!("{build}: {} ground, {angle:.3} deg", g.source.name());
+        assert_eq!(g.source, GroundSource::Hooves, "{build}: {:?}", g.notes);
+        assert!(
+            angle < 0.3,
+            "{build}: {angle} deg off the floor; {:?}",
+            g.notes
+        );
     }
     Ok(())
 }
@@ -470,7 +505,7 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
-#[ignore = "the hooves ground's tilt is not yet exact enough: bull withers +0.97 / hips -0.65 pp, cow -0.87 / -1.13, ram hips +1.85 off the floor measurement (goal 0.5 pp); see floorless_table"]
+#[ignore = "the hooves ground is not yet exact enough: bull hips +0.52 pp, cow -0.87 / -1.13, ram hips +1.85, lamb +1.18 / +2.49 off the floor measurement (goal 0.5 pp); see floorless_table"]
 fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
     let params = ScanParams::default();
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {
