@@ -25,33 +25,58 @@ use crate::camera::shapes::Vec3;
 /// their boundary edges (a chain that does not close, on a badly oriented mesh, is
 /// returned as it is).
 pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
-    let uses = edge_uses(&mesh.triangles);
-    let mut out_edges: EdgeMap<Vec<u32>> = EdgeMap::default();
-    for t in &mesh.triangles {
+    loops_of(&mesh.triangles, &edge_uses(&mesh.triangles))
+}
+
+/// [`boundary_loops`] from the triangles' edge uses. Loops start at the lowest vertex
+/// left with a boundary edge leaving it; at a vertex with several, the one to the
+/// highest-numbered vertex is followed first.
+fn loops_of<S: std::hash::BuildHasher>(
+    triangles: &[[u32; 3]],
+    uses: &std::collections::HashMap<u64, super::quality::EdgeUse, S>,
+) -> Vec<Vec<u32>> {
+    // The boundary edges a -> b, sorted: a vertex's outgoing edges are one run, by head.
+    let mut out: Vec<(u32, u32)> = Vec::new();
+    for t in triangles {
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);
             if uses.get(&edge_key(a, b)).is_some_and(|u| u.count == 1) {
-                out_edges.entry(u64::from(a)).or_default().push(b);
+                out.push((a, b));
             }
         }
     }
-    for v in out_edges.values_mut() {
-        v.sort_unstable();
+    out.sort_unstable();
+    let n = out.last().map_or(0, |e| e.0 as usize + 1);
+    // Vertex v's edges are out[first[v]..first[v + 1]]; those not yet followed end at
+    // left[v] (taken from the end: the highest head first).
+    let mut first = vec![0u32; n + 1];
+    for e in &out {
+        first[e.0 as usize + 1] += 1;
     }
+    for v in 0..n {
+        first[v + 1] += first[v];
+    }
+    let mut left: Vec<u32> = first[1..].to_vec();
+    let mut take = |v: u32| {
+        let v = v as usize;
+        (v < n && left[v] > first[v]).then(|| {
+            left[v] -= 1;
+            out[left[v] as usize].1
+        })
+    };
     let mut loops = Vec::new();
-    let mut starts: Vec<u64> = out_edges.keys().copied().collect();
-    starts.sort_unstable();
-    for start in starts {
-        while out_edges.get(&start).is_some_and(|v| !v.is_empty()) {
-            let start = start as u32;
+    for start in 0..n as u32 {
+        while let Some(mut next) = take(start) {
             let mut lp = vec![start];
-            let mut cur = start;
-            while let Some(next) = out_edges.get_mut(&u64::from(cur)).and_then(|v| v.pop()) {
+            loop {
                 if next == start {
                     break;
                 }
                 lp.push(next);
-                cur = next;
+                match take(next) {
+                    Some(v) => next = v,
+                    None => break,
+                }
             }
             loops.push(lp);
         }
@@ -62,8 +87,8 @@ pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
 /// Closes every boundary loop of at most `max_edges` edges (see the module
 /// documentation); returns how many were closed.
 pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
-    let loops = boundary_loops(mesh);
     let uses = edge_uses(&mesh.triangles);
+    let loops = loops_of(&mesh.triangles, &uses);
     let mut edges: EdgeSet = EdgeSet::with_capacity_and_hasher(uses.len(), Default::default());
     edges.extend(uses.keys().copied());
     let piece_size = piece_sizes(mesh);

@@ -3,36 +3,41 @@
 //! PCL's k-nearest search returns it) of those within `min(search_radius, mu * d1)`,
 //! `d1` the distance to its nearest other point.
 //!
-//! The cells are cubes of about `mu` point spacings (the spacing estimated from how many
-//! points share a search-radius cell; at most the search radius). A point's nearest
-//! neighbour is sought in the cells meeting a cube around it of 1.5 times the previous
-//! point's `d1` (clouds come in scan order, so points near in index are mostly near in
-//! space); the nearest found is certain once it lies within the cube, as every point
-//! outside is farther, else the cube doubles, up to the search radius. The neighbours
-//! then come from the cells meeting the cube of the threshold radius (the first cube's
-//! points reused when it is wide enough and not more than twice too wide). A cell's
-//! points lie together, the cells in the order of their place in the bounding box (z
-//! fastest, so neighbouring cells are near in memory) when the box has at most four
-//! cells per point, else hashed into two buckets per point (a box mostly empty, as a
-//! few stray points far out make it); each point keeps its cell's key, so another
-//! cell's points in the same bucket are skipped. Distances are squared, in `f32`, summed x, y, z in that order as the kd-tree
-//! computes them, so every threshold decides as the kd-tree's search did; ties in
+//! The grid's cells are squares in x and y of about `mu` point spacings (the spacing
+//! estimated from how many points share a search-radius cube; at most the search
+//! radius), each a column of points sorted by height. A point's nearest neighbour is
+//! sought within a ball around it of 1.5 times the previous point's `d1` (clouds come
+//! in scan order, so points near in index are mostly near in space); the nearest found
+//! is certain once it lies within the ball, as every point outside is farther, else the
+//! ball doubles, up to the search radius. The neighbours then come from the ball of the
+//! threshold radius (the first ball's points reused when it is wide enough and not more
+//! than twice too wide). A ball is searched column by column, each column only over the
+//! heights the ball spans above it (found by binary search in a long column; a short
+//! one is read whole). The columns lie in the order of their place in the bounding
+//! box's x-y extent (y fastest, so neighbouring columns are near in memory) when it has
+//! at most four columns per point, else hashed into two buckets per point (a box
+//! mostly empty, as a few stray points far out make it), a bucket's points sorted by
+//! column, then by height. Distances are squared, in `f32`, summed x, y, z in that
+//! order as the kd-tree computes them, so every threshold decides as the kd-tree's
+//! search did; ties in
 //! distance go by index.
 
-/// Cells of one grid over the points, each point stored in bucket order with its cell.
+/// Columns of one grid over the points, each point stored in bucket order with its
+/// column, a column's points by height.
 pub(crate) struct NeighbourGrid {
     cell: f64,
-    origin: [f64; 3],
-    /// Cell -> bucket.
+    origin: [f64; 2],
+    /// Column -> bucket.
     place: Place,
-    /// The last cell along each axis that may hold points.
-    top: [i64; 3],
-    /// Bucket b's points are `start[b]..start[b + 1]` in `points`, `keys`, `ids`.
+    /// The last column along x and y that may hold points.
+    top: [i64; 2],
+    /// Bucket b's points are `start[b]..start[b + 1]` in `points`, `keys`, `ids`, by
+    /// column key, then by z.
     start: Vec<u32>,
     points: Vec<[f32; 3]>,
     keys: Vec<u64>,
     ids: Vec<u32>,
-    /// The first point's nearest-neighbour search half-width, m (a cell).
+    /// The first point's nearest-neighbour search radius, m (a cell).
     pub(crate) first_guess: f64,
     /// Each input point's place in `points`.
     slot: Vec<u32>,
@@ -42,9 +47,13 @@ pub(crate) struct NeighbourGrid {
 /// the packed keys stay exact).
 const MAX_CELLS_PER_AXIS: f64 = (1u64 << 20) as f64;
 
-/// The half-width of the first cube searched for a point's nearest neighbour, in the
+/// The radius of the first ball searched for a point's nearest neighbour, in the
 /// previous point's nearest-neighbour distances (a wrong guess only costs time).
 pub(crate) const GUESS_IN_D1: f64 = 1.5;
+
+/// Columns of at most this many points are read whole, longer ones only over the
+/// heights the search reaches.
+const SHORT_COLUMN: usize = 12;
 
 /// A margin for the f32 distances against the f64 cell geometry.
 const SAFE: f64 = 1.0 - 1e-5;
@@ -53,20 +62,23 @@ fn pack(c: [i64; 3]) -> u64 {
     ((c[0] as u64) << 42) | ((c[1] as u64) << 21) | (c[2] as u64)
 }
 
-/// Where a cell's points are: its place in the box (`dense`: the box's cells along y
-/// and z), else the high bits of a Fibonacci hash of its key (`shift` = 64 - bucket
-/// bits).
+fn pack2(c: [i64; 2]) -> u64 {
+    ((c[0] as u64) << 21) | (c[1] as u64)
+}
+
+/// Where a column's points are: its place in the box (`dense`: the box's columns along
+/// y), else the high bits of a Fibonacci hash of its key (`shift` = 64 - bucket bits).
 #[derive(Clone, Copy)]
 struct Place {
     shift: u32,
-    dense: Option<[u64; 2]>,
+    dense: Option<u64>,
 }
 
 impl Place {
-    fn bucket(&self, c: [i64; 3]) -> usize {
+    fn bucket(&self, c: [i64; 2]) -> usize {
         match self.dense {
-            Some([ny, nz]) => ((c[0] as u64 * ny + c[1] as u64) * nz + c[2] as u64) as usize,
-            None => (pack(c).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> self.shift) as usize,
+            Some(ny) => (c[0] as u64 * ny + c[1] as u64) as usize,
+            None => (pack2(c).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> self.shift) as usize,
         }
     }
 }
@@ -108,18 +120,24 @@ impl NeighbourGrid {
             .min(radius)
             .max(floor)
             .max(f64::MIN_POSITIVE);
-        let cells: Vec<[i64; 3]> = points.iter().map(|p| Self::coords(p, &lo, cell)).collect();
-        // Dense (a cell's bucket its place in the box, z fastest, so neighbouring cells
-        // are near in memory) when the box has at most four cells per point, else hashed.
-        let dims: Vec<u64> = (0..3)
+        let cells: Vec<[i64; 2]> = points
+            .iter()
+            .map(|p| {
+                let c = Self::coords(p, &lo, cell);
+                [c[0], c[1]]
+            })
+            .collect();
+        // Dense (a column's bucket its place in the box's x-y extent, y fastest, so
+        // neighbouring columns are near in memory) when the box has at most four columns
+        // per point, else hashed.
+        let dims: Vec<u64> = (0..2)
             .map(|a| (((hi[a] - lo[a]) / cell).floor() as u64).min((1 << 21) - 1) + 1)
             .collect();
         let boxed = dims[0]
             .checked_mul(dims[1])
-            .and_then(|v| v.checked_mul(dims[2]))
             .filter(|&v| v <= 4 * points.len() as u64 + 64);
         let (buckets, shift, dense) = match boxed {
-            Some(v) => (v as usize, 0, Some([dims[1], dims[2]])),
+            Some(v) => (v as usize, 0, Some(dims[1])),
             None => {
                 let b = (2 * points.len()).next_power_of_two().max(16);
                 (b, 64 - b.trailing_zeros(), None)
@@ -136,30 +154,45 @@ impl NeighbourGrid {
         }
         let mut fill = start.clone();
         let n = points.len();
+        let mut order = vec![0u32; n];
+        for (i, &b) in bucket.iter().enumerate() {
+            order[fill[b as usize] as usize] = i as u32;
+            fill[b as usize] += 1;
+        }
+        // Within a bucket: by column, then by height.
+        for b in 0..buckets {
+            let (s, e) = (start[b] as usize, start[b + 1] as usize);
+            if e - s > 1 {
+                order[s..e].sort_unstable_by(|&i, &j| {
+                    let (i, j) = (i as usize, j as usize);
+                    pack2(cells[i])
+                        .cmp(&pack2(cells[j]))
+                        .then(points[i][2].total_cmp(&points[j][2]))
+                        .then(i.cmp(&j))
+                });
+            }
+        }
         let mut sorted_points = vec![[0f32; 3]; n];
         let mut sorted_keys = vec![0u64; n];
-        let mut ids = vec![0u32; n];
         let mut slot = vec![0u32; n];
-        for (i, &b) in bucket.iter().enumerate() {
-            let at = fill[b as usize] as usize;
-            fill[b as usize] += 1;
+        for (at, &i) in order.iter().enumerate() {
+            let i = i as usize;
             sorted_points[at] = points[i];
-            sorted_keys[at] = pack(cells[i]);
-            ids[at] = i as u32;
+            sorted_keys[at] = pack2(cells[i]);
             slot[i] = at as u32;
         }
         NeighbourGrid {
             cell,
-            origin: lo,
+            origin: [lo[0], lo[1]],
             place,
             top: match boxed {
-                Some(_) => [0, 1, 2].map(|a| dims[a] as i64 - 1),
-                None => [(1 << 21) - 1; 3],
+                Some(_) => [0, 1].map(|a| dims[a] as i64 - 1),
+                None => [(1 << 21) - 1; 2],
             },
             start,
             points: sorted_points,
             keys: sorted_keys,
-            ids,
+            ids: order,
             first_guess: cell,
             slot,
         }
@@ -171,30 +204,68 @@ impl NeighbourGrid {
         [c(0), c(1), c(2)]
     }
 
-    /// Pushes `(d_sq bits << 32 | index)` for every point of the cells that meet the
-    /// cube of half-edge `reach` around `q` and are closer than `limit_sq` to `q`
-    /// (strictly). Every point within `reach` of `q` is among them.
+    /// Pushes `(d_sq bits << 32 | index)` for every point within `reach` of `q` in x
+    /// and y's columns (a column's points only where the ball of radius `reach` around
+    /// `q` spans its height there) that is closer than `limit_sq` to `q` (strictly).
+    /// Every point within `reach` of `q` is among them.
     fn gather(&self, q: &[f32; 3], reach: f64, limit_sq: f32, out: &mut Vec<u64>) {
-        let range = |a: usize| {
-            let top = self.top[a];
-            let c = |v: f64| (((v - self.origin[a]) / self.cell).floor() as i64).clamp(0, top);
-            let v = f64::from(q[a]);
-            c(v - reach)..=c(v + reach)
+        let qd = q.map(f64::from);
+        let column_of = |a: usize, v: f64| {
+            (((v - self.origin[a]) / self.cell).floor() as i64).clamp(0, self.top[a])
         };
-        for x in range(0) {
-            for y in range(1) {
-                for z in range(2) {
-                    let key = pack([x, y, z]);
-                    let b = self.place.bucket([x, y, z]);
-                    let (s, e) = (self.start[b] as usize, self.start[b + 1] as usize);
-                    for k in s..e {
-                        if self.keys[k] != key {
-                            continue;
-                        }
-                        let d = dist_sq(q, &self.points[k]);
-                        if d < limit_sq {
-                            out.push((u64::from(d.to_bits()) << 32) | u64::from(self.ids[k]));
-                        }
+        // How far q is from column c's slab along axis a (0 inside it), a little less,
+        // so no rounding of a point's column or of the square root loses a point.
+        let slack = self.cell * 1e-6;
+        let gap = |a: usize, c: i64| {
+            let lo = self.origin[a] + c as f64 * self.cell;
+            let g = (lo - qd[a]).max(qd[a] - (lo + self.cell)).max(0.0);
+            (g - slack).max(0.0)
+        };
+        let reach_sq = reach * reach;
+        for x in column_of(0, qd[0] - reach)..=column_of(0, qd[0] + reach) {
+            let gx = gap(0, x);
+            let rest_x = reach_sq - gx * gx;
+            if rest_x < 0.0 {
+                continue;
+            }
+            for y in column_of(1, qd[1] - reach)..=column_of(1, qd[1] + reach) {
+                let gy = gap(1, y);
+                let rest = rest_x - gy * gy;
+                if rest < 0.0 {
+                    continue;
+                }
+                let b = self.place.bucket([x, y]);
+                let (mut s, mut e) = (self.start[b] as usize, self.start[b + 1] as usize);
+                if s == e {
+                    continue;
+                }
+                if self.place.dense.is_none() {
+                    // The column's run among the bucket's (sorted by column).
+                    let key = pack2([x, y]);
+                    let run = &self.keys[s..e];
+                    let (a, z) = (
+                        run.partition_point(|&k| k < key),
+                        run.partition_point(|&k| k <= key),
+                    );
+                    (s, e) = (s + a, s + z);
+                }
+                // The heights the ball spans over this column.
+                let h = rest.sqrt() + slack;
+                let (z_lo, z_hi) = (qd[2] - h, qd[2] + h);
+                let column = &self.points[s..e];
+                // A short column is read whole (cheaper than two binary searches).
+                let (k0, k1) = if e - s <= SHORT_COLUMN {
+                    (s, e)
+                } else {
+                    (
+                        s + column.partition_point(|p| f64::from(p[2]) < z_lo),
+                        s + column.partition_point(|p| f64::from(p[2]) <= z_hi),
+                    )
+                };
+                for k in k0..k1 {
+                    let d = dist_sq(q, &self.points[k]);
+                    if d < limit_sq {
+                        out.push((u64::from(d.to_bits()) << 32) | u64::from(self.ids[k]));
                     }
                 }
             }
@@ -206,7 +277,7 @@ impl NeighbourGrid {
     /// counting `i` itself (as PCL's k-nearest search does), nearest first, ties by
     /// index, `i` left out; as (index, squared distance) in `out` (cleared first).
     /// Returns `d1`, or None (and `out` empty) when `i` has no other point within
-    /// `radius`. `guess`: the half-width of the first cube searched for `d1`.
+    /// `radius`. `guess`: the radius of the first ball searched for `d1`.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn neighbourhood(
         &self,
@@ -225,7 +296,7 @@ impl NeighbourGrid {
             let r = (radius * (1.0 + 1e-6)) as f32;
             r * r
         };
-        // A cube this wide holds every point within r_limit.
+        // A ball this wide holds every point within r_limit.
         let full = radius * (1.0 + 1e-4);
         let me = i as u64;
         let nearest = |list: &[u64]| {
@@ -234,8 +305,8 @@ impl NeighbourGrid {
                 .map(|&v| f32::from_bits((v >> 32) as u32))
                 .fold(f32::INFINITY, f32::min)
         };
-        // d1: certain once the nearest found is within the cube (the points outside it
-        // are farther), or when the cube holds every point within the radius.
+        // d1: certain once the nearest found is within the ball (the points outside it
+        // are farther), or when the ball holds every point within the radius.
         let mut reach = guess.max(self.cell * 0.25).min(full);
         let d1_sq = loop {
             scratch.clear();

@@ -93,7 +93,13 @@ impl Builder<'_> {
         let mut on_boundary = 0;
         for k in 0..3 {
             let (a, b, d) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
-            let Some(s) = self.slot(a, b) else { continue };
+            let Some(s) = self.slot(a, b) else {
+                // Too few edges left to reach need_boundary.
+                if on_boundary + (2 - k) < need_boundary {
+                    return false;
+                }
+                continue;
+            };
             if s.count >= 2 {
                 return false;
             }
