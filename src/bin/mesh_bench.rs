@@ -14,7 +14,9 @@
 //! the input points, ours and `pcl_compute_hausdorff`'s (the oracle; "-" without PCL);
 //! and the median triangulation time (PCL's as it prints it, without file reading).
 //!
-//! `mesh_bench [--runs N] [--data DIR] [--raw-cow] [--no-flying-pixels]` (`--raw-cow`:
+//! `mesh_bench [--runs N] [--data DIR] [--keep OUT] [--raw-cow] [--no-flying-pixels]`
+//! (`--keep OUT`: the PCD files both meshers read, with and without normals, are left in
+//! directory OUT, for profiling on the same inputs; `--raw-cow`:
 //! the cow's frames without the statistical outlier filter, sensor outliers and flying
 //! pixels kept; `--no-flying-pixels`: the cow rendered with the sensor's flying pixels
 //! off, to show what sets its Hausdorff distance); DIR holds `pcl/` and `stanford_bunny/`; default
@@ -172,12 +174,14 @@ fn run() -> Result<()> {
     let mut raw = false;
     let mut flying = true;
     let mut data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let mut keep: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut value = || args.next().with_context(|| format!("{a} needs a value"));
         match a.as_str() {
             "--runs" => runs = value()?.parse().context("--runs")?,
             "--data" => data = PathBuf::from(value()?),
+            "--keep" => keep = Some(PathBuf::from(value()?)),
             "--raw-cow" => raw = true,
             "--no-flying-pixels" => flying = false,
             other => bail!("unknown argument '{other}' (see the source's header)"),
@@ -188,7 +192,13 @@ fn run() -> Result<()> {
     }
     let gp3 = tool("pcl_gp3_surface");
     let hd = tool("pcl_compute_hausdorff");
-    let dir = tempfile_dir()?;
+    let dir = match &keep {
+        Some(d) => {
+            std::fs::create_dir_all(d).with_context(|| format!("--keep {}", d.display()))?;
+            d.clone()
+        }
+        None => tempfile_dir()?,
+    };
     let finite = |c: Cloud| -> Vec<[f32; 3]> {
         c.points()
             .iter()
@@ -221,6 +231,7 @@ fn run() -> Result<()> {
     ];
     let params = GreedyParams::default();
     let mut rows = Vec::new();
+    let mut ratios: Vec<(String, f64)> = Vec::new();
     for (name, pts, viewpoint) in inputs {
         let normals = estimate_normals(&pts, &NormalParams { k: 20, radius: 0.0 }, viewpoint)?;
         let nrm: Vec<[f32; 3]> = normals.iter().map(|n| n.normal).collect();
@@ -231,19 +242,37 @@ fn run() -> Result<()> {
         write_cloud(&input, &Cloud::new(pts.clone()))?;
         let with_normals = dir.join(format!("{slug}_normals.pcd"));
         write_cloud(&with_normals, &cloud)?;
-        // Ours.
+        // The two meshers' runs interleaved (ours, PCL's, ours, ...), so a change in the
+        // machine's load falls on both alike.
         let mut times = Vec::new();
         let mut mesh = Mesh::default();
+        let mut pcl_times = Vec::new();
+        let mut pm = Mesh::default();
         for _ in 0..runs {
             let t = Instant::now();
             mesh = greedy_projection(&pts, &nrm, &params)?;
             times.push(t.elapsed());
+            if let Some(exe) = &gp3 {
+                let (m, t) = pcl_gp3(exe, &with_normals, &dir.join(format!("{slug}.vtk")))?;
+                pm = m;
+                pcl_times.push(t);
+            }
         }
-        let before = quality::check(&mesh);
-        let mut closed = mesh.clone();
+        // Ours.
         let t = Instant::now();
+        let mut closed = mesh.clone();
         fill_holes(&mut closed, 30);
         let fill_time = t.elapsed();
+        if !pcl_times.is_empty() {
+            let mut r: Vec<f64> = times
+                .iter()
+                .zip(&pcl_times)
+                .map(|(o, p)| (*o + fill_time).as_secs_f64() / p.as_secs_f64())
+                .collect();
+            r.sort_by(f64::total_cmp);
+            ratios.push((name.clone(), r[r.len() / 2]));
+        }
+        let before = quality::check(&mesh);
         let after = quality::check(&closed);
         let samples = quality::surface_samples(&closed);
         let (a, b) = quality::hausdorff(&samples, &pts);
@@ -267,14 +296,7 @@ fn run() -> Result<()> {
             time: median(times) + fill_time,
         });
         // PCL.
-        if let Some(exe) = &gp3 {
-            let mut times = Vec::new();
-            let mut pm = Mesh::default();
-            for _ in 0..runs {
-                let (m, t) = pcl_gp3(exe, &with_normals, &dir.join(format!("{slug}.vtk")))?;
-                pm = m;
-                times.push(t);
-            }
+        if gp3.is_some() {
             // Unused points are not part of the surface.
             let used = Mesh::from_indexed(&pm.vertices, &pm.triangles);
             let q = quality::check(&used);
@@ -297,7 +319,7 @@ fn run() -> Result<()> {
                 non_manifold: q.non_manifold_edges,
                 hausdorff: a.max(b),
                 oracle,
-                time: median(times),
+                time: median(pcl_times),
             });
         }
     }
@@ -319,7 +341,12 @@ fn run() -> Result<()> {
         );
     }
     println!("holes for ours: before -> after closing loops of at most 30 edges; our time includes the closing");
-    std::fs::remove_dir_all(&dir).ok();
+    for (name, r) in &ratios {
+        println!("{name}: our time / PCL's {r:.3} (median over the interleaved runs' pairs)");
+    }
+    if keep.is_none() {
+        std::fs::remove_dir_all(&dir).ok();
+    }
     Ok(())
 }
 
