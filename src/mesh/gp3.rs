@@ -154,20 +154,21 @@ pub(crate) fn usable_points(
         };
         keep.push((i as u32, n));
     }
-    // Exact duplicates: sort by bit pattern, keep the first of each run.
-    let key = |i: u32| points[i as usize].map(|c| (c + 0.0).to_bits());
-    let mut order: Vec<([u32; 3], u32, usize)> = keep
-        .iter()
-        .enumerate()
-        .map(|(k, (i, _))| (key(*i), *i, k))
-        .collect();
+    // Exact duplicates: sort by bit pattern (then by index), keep the first of each run.
+    let key = |i: u32| {
+        let [x, y, z] = points[i as usize].map(|c| u128::from((c + 0.0).to_bits()));
+        (x << 96) | (y << 64) | (z << 32) | u128::from(i)
+    };
+    let mut order: Vec<u128> = keep.iter().map(|(i, _)| key(*i)).collect();
     order.sort_unstable();
-    let mut dup = vec![false; keep.len()];
+    // By input index.
+    let mut dup_input = vec![false; points.len()];
     for w in order.windows(2) {
-        if w[0].0 == w[1].0 {
-            dup[w[1].2] = true;
+        if w[0] >> 32 == w[1] >> 32 {
+            dup_input[(w[1] as u32) as usize] = true;
         }
     }
+    let dup: Vec<bool> = keep.iter().map(|(i, _)| dup_input[*i as usize]).collect();
     let (idx, nrm): (Vec<u32>, Vec<Vec3>) = keep
         .into_iter()
         .zip(dup)
@@ -408,12 +409,13 @@ pub(crate) fn delaunay_star(uv: &[[f64; 2]], scratch: &mut StarScratch, out: &mu
     if n < 3 {
         return;
     }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
-        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-    };
     // Andrew's monotone chain, counter-clockwise, collinear points dropped.
     // Adds point i, first dropping the corners it makes clockwise (never below `keep`).
-    let push_hull = |hull: &mut Vec<usize>, keep: usize, i: usize| {
+    #[inline(always)]
+    fn push_hull(inv: &[([f64; 2], u32)], hull: &mut Vec<usize>, keep: usize, i: usize) {
+        let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+            (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+        };
         while hull.len() >= keep
             && cross(
                 inv[hull[hull.len() - 2]].0,
@@ -424,15 +426,15 @@ pub(crate) fn delaunay_star(uv: &[[f64; 2]], scratch: &mut StarScratch, out: &mu
             hull.pop();
         }
         hull.push(i);
-    };
+    }
     let hull = &mut scratch.hull;
     hull.clear();
     for i in 0..n {
-        push_hull(hull, 2, i);
+        push_hull(inv, hull, 2, i);
     }
     let lower = hull.len() + 1;
     for i in (0..n - 1).rev() {
-        push_hull(hull, lower, i);
+        push_hull(inv, hull, lower, i);
     }
     hull.pop(); // the first point again
     let m = hull.len();

@@ -159,17 +159,32 @@ impl NeighbourGrid {
             order[fill[b as usize] as usize] = i as u32;
             fill[b as usize] += 1;
         }
-        // Within a bucket: by column, then by height.
+        // Within a bucket: by column, then by height (the height's bits made to sort as
+        // its value), then by index.
+        let height = |z: f32| {
+            let b = z.to_bits();
+            if b >> 31 == 1 {
+                !b
+            } else {
+                b | (1 << 31)
+            }
+        };
+        let mut sort_keys: Vec<(u64, u32, u32)> = Vec::new();
         for b in 0..buckets {
             let (s, e) = (start[b] as usize, start[b + 1] as usize);
             if e - s > 1 {
-                order[s..e].sort_unstable_by(|&i, &j| {
-                    let (i, j) = (i as usize, j as usize);
-                    pack2(cells[i])
-                        .cmp(&pack2(cells[j]))
-                        .then(points[i][2].total_cmp(&points[j][2]))
-                        .then(i.cmp(&j))
-                });
+                sort_keys.clear();
+                sort_keys.extend(order[s..e].iter().map(|&i| {
+                    (
+                        pack2(cells[i as usize]),
+                        height(points[i as usize][2] + 0.0),
+                        i,
+                    )
+                }));
+                sort_keys.sort_unstable();
+                for (o, k) in order[s..e].iter_mut().zip(&sort_keys) {
+                    *o = k.2;
+                }
             }
         }
         let mut sorted_points = vec![[0f32; 3]; n];
