@@ -245,7 +245,7 @@ fn the_library_tool_builds_describes_and_prints_signatures() {
     assert!(out.status.success(), "{}", text(&out));
     let info = text(&out);
     assert!(
-        info.contains("entries 2") && info.contains("version 1"),
+        info.contains("entries 2") && info.contains("version 2"),
         "{info}"
     );
     let parsed =

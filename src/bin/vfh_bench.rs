@@ -21,7 +21,7 @@ mod bench;
 use anyhow::{Context, Result};
 use bench::{have, median, parse_args, strip_ansi};
 use livestock_perception::camera::{Species, Trunk};
-use livestock_perception::classify::classifier::extent;
+use livestock_perception::classify::classifier::shape_features;
 use livestock_perception::classify::scenes::{draw, simulate, SimFrame};
 use livestock_perception::classify::{vfh, Classifier, ClassifierParams, Search, VfhParams};
 use livestock_perception::cloud::Cloud;
@@ -146,9 +146,9 @@ fn run() -> Result<()> {
         };
         let vfh_ms = time(o.runs, || Ok(vfh(&points, &normals, &vp_params)?))?;
         let sig = vfh(&points, &normals, &vp_params)?;
-        let top = extent(&points).0;
-        let lin_ms = time(o.runs * 20, || Ok(linear.judge(&sig, top)))?;
-        let tree_ms = time(o.runs * 20, || Ok(tree.judge(&sig, top)))?;
+        let scale = shape_features(&points).scale();
+        let lin_ms = time(o.runs * 20, || Ok(linear.judge(&sig, &scale)))?;
+        let tree_ms = time(o.runs * 20, || Ok(tree.judge(&sig, &scale)))?;
         let frame_ms = time(o.runs, || Ok(linear.classify(&frame.clusters, vp)?))?;
         let ours = normals_ms + vfh_ms + lin_ms;
         let pcl_total =

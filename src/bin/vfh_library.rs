@@ -7,7 +7,6 @@ use livestock_perception::bag::BagReader;
 use livestock_perception::camera::loft::dairy_cow_dims;
 use livestock_perception::camera::mesh_animal::MeshAnimal;
 use livestock_perception::camera::{Species, Trunk};
-use livestock_perception::classify::classifier::extent;
 use livestock_perception::classify::classifier::{sampled_signature, shape_features};
 use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
@@ -47,7 +46,7 @@ usage:
                    [--neighbours K] [--library LIB]
   vfh_library bench [--library LIB] [--queries N]
 
-build     makes a library file (format: livestock_perception/vfh_library version 1, see
+build     makes a library file (format: livestock_perception/vfh_library version 2, see
           the classify::library docs). --sim: simulated cluttered barn scenes, N per
           species and trunk family (default 100) from seed S (default 1): every cluster
           labelled by the simulator (animal, wall, gate, stall_bar, person, bale,
@@ -221,7 +220,7 @@ fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<Vec<Entry>> {
                     entries.push(Entry {
                         species: t.species.map(|s| species_name(s).to_string()),
                         class: t.class.to_string(),
-                        top_m: extent(&points).0,
+                        scale: shape_features(&points).scale(),
                         source: format!(
                             "sim:seed={seed},scene={index},trunk={},build={},points={}",
                             trunk.name(),
@@ -317,7 +316,7 @@ fn build_cmd(args: &[String]) -> Result<()> {
             entries.push(Entry {
                 species: (species != "-").then(|| species.to_string()),
                 class: class.to_string(),
-                top_m: extent(points).0,
+                scale: shape_features(points).scale(),
                 source: format!("file:{path}#{k}"),
                 view: format!(
                     "viewpoint={},{},{}",
@@ -347,7 +346,18 @@ fn print_info(lib: &Library, path: &str) {
             .or_default() += 1;
     }
     println!("library {path}");
-    println!("format livestock_perception/vfh_library version 1, 308 bins");
+    println!(
+        "format livestock_perception/vfh_library version {}, 308 bins",
+        lib.version()
+    );
+    let names = ["top_m", "bottom_m", "length_m", "width_m"];
+    let present: Vec<&str> = names
+        .iter()
+        .zip(lib.scale_present())
+        .filter(|(_, p)| *p)
+        .map(|(n, _)| *n)
+        .collect();
+    println!("scale columns: {}", present.join(", "));
     println!(
         "normal radius {} m, viewpoint: the camera",
         lib.normal_radius_m
@@ -724,7 +734,7 @@ fn dump_cmd(args: &[String]) -> Result<()> {
                 match sig {
                     Some(sig) if k_near > 0 => c
                         .library()
-                        .nearest(&sig, g.top_m, k_near, Search::Linear)
+                        .nearest(&sig, &g.scale(), k_near, Search::Linear)
                         .iter()
                         .map(|n| {
                             let e = &c.library().entries()[n.index];
@@ -733,7 +743,7 @@ fn dump_cmd(args: &[String]) -> Result<()> {
                                 e.class,
                                 e.species.as_deref().unwrap_or("-"),
                                 n.distance,
-                                e.top_m
+                                e.top_m()
                             )
                         })
                         .collect::<Vec<_>>()
@@ -822,7 +832,7 @@ fn bench_cmd(args: &[String]) -> Result<()> {
         .iter()
         .cycle()
         .take(n)
-        .map(|e| (e.signature.clone(), e.top_m))
+        .map(|e| (e.signature.clone(), e.scale))
         .collect();
     let mut results = Vec::new();
     for search in [Search::Linear, Search::KdTree] {
@@ -831,7 +841,7 @@ fn bench_cmd(args: &[String]) -> Result<()> {
             let t0 = Instant::now();
             let mut sink = 0usize;
             for q in &queries {
-                sink += lib.nearest(&q.0, q.1, 5, search)[0].index;
+                sink += lib.nearest(&q.0, &q.1, 5, search)[0].index;
             }
             std::hint::black_box(sink);
             runs.push(t0.elapsed().as_secs_f64() * 1e6 / n as f64);

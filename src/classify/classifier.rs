@@ -7,7 +7,7 @@
 //! common among those votes. Everything else is rejected, and a cluster that fails the
 //! cheap shape test ([`Classifier::plausible`]) without a signature.
 
-use super::library::{Library, LibraryError, Neighbour, Search};
+use super::library::{Library, LibraryError, Neighbour, Scale, ScaleWeights, Search};
 use super::vfh::{vfh, Vfh, VfhError, VfhParams};
 use crate::cloud::Cloud;
 use crate::normals::{
@@ -38,9 +38,16 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
 /// | `max_length_m` | 4.0 | a cluster whose horizontal extent (bounding-box diagonal) is longer is rejected without a signature |
 /// | `min_top_m` | 0.25 | a cluster whose top is lower is rejected without a signature (floor remnants) |
+/// | `min_length_m` | 0.3 | a cluster shorter than this along its main horizontal axis is rejected without a signature (a piece split off an animal; an animal seen end-on is at least its width, 0.38 m) |
+/// | `upright_ratio` | 2.0 | a cluster whose top is higher than this many times its length and ... |
+/// | `upright_width_ratio` | 0.45 | ... whose width is under this share of its length is upright and thin, a person, and is rejected without a signature (an animal seen end-on is about as wide as it is long) |
+/// | `species_width_weight` | 500 | per metre of width difference in the distance to the animal entries the species is voted among (libraries of version 2) |
 /// | `min_thickness` | 0.04 | a cluster flatter than this (smallest to largest principal standard deviation; an animal's is at least 0.07) is rejected without a signature (walls, boards) |
 /// | `sample_points` | 300 | a larger cluster is ranked on the VFH of an even sample of this many points (their normals from the whole cluster); the accepted one then gets its exact, PCL-equal signature for species and confidence; 0: all exact |
 /// | `size_weight` | 400 | per metre of height difference, added to the L1 distance |
+/// | `bottom_weight` | see [`ScaleWeights::default`] | per metre of difference in the lowest point, added to the distance (libraries of version 2) |
+/// | `length_weight` | see [`ScaleWeights::default`] | per metre of difference in the length along the main horizontal axis (version 2) |
+/// | `width_weight` | see [`ScaleWeights::default`] | per metre of difference in the width across it (version 2) |
 /// | `viewpoint` | `[0, 0, 1.2]` | the camera in the clusters' frame (the segmenter's ground frame: `[0, 0, camera height]`) |
 /// | `search` | linear | exact search: `linear` or `kdtree` |
 #[derive(Clone, Debug, PartialEq)]
@@ -67,10 +74,24 @@ pub struct ClassifierParams {
     pub min_top_m: f64,
     /// Smallest thickness (smallest to largest principal standard deviation) considered.
     pub min_thickness: f64,
+    /// Shortest length along the main horizontal axis considered, metres.
+    pub min_length_m: f64,
+    /// Top over length above which a thin cluster is upright (a person).
+    pub upright_ratio: f64,
+    /// Width over length below which an upright cluster is thin.
+    pub upright_width_ratio: f64,
+    /// Weight of the width difference in the species vote, per metre.
+    pub species_width_weight: f64,
     /// Larger clusters are ranked on the VFH of a sample of this many points (0: never).
     pub sample_points: usize,
     /// Weight of the height difference in the distance, per metre.
     pub size_weight: f64,
+    /// Weight of the difference in the lowest point, per metre.
+    pub bottom_weight: f64,
+    /// Weight of the length difference, per metre.
+    pub length_weight: f64,
+    /// Weight of the width difference, per metre.
+    pub width_weight: f64,
     /// Camera position in the clusters' frame, metres.
     pub viewpoint: [f64; 3],
     /// Which exact search.
@@ -91,8 +112,15 @@ impl Default for ClassifierParams {
             max_length_m: 4.0,
             min_top_m: 0.25,
             min_thickness: 0.04,
+            min_length_m: 0.3,
+            upright_ratio: 2.0,
+            upright_width_ratio: 0.45,
+            species_width_weight: 500.0,
             sample_points: 300,
             size_weight: f64::from(super::library::SIZE_WEIGHT),
+            bottom_weight: f64::from(super::library::BOTTOM_WEIGHT),
+            length_weight: f64::from(super::library::LENGTH_WEIGHT),
+            width_weight: f64::from(super::library::WIDTH_WEIGHT),
             viewpoint: [0.0, 0.0, 1.2],
             search: Search::Linear,
         }
@@ -108,6 +136,16 @@ fn invalid(name: &str, reason: &str, value: impl ToString) -> ParamError {
 }
 
 impl ClassifierParams {
+    /// The weights of the scale differences in the distance.
+    pub fn scale_weights(&self) -> ScaleWeights {
+        ScaleWeights {
+            top: self.size_weight as f32,
+            bottom: self.bottom_weight as f32,
+            length: self.length_weight as f32,
+            width: self.width_weight as f32,
+        }
+    }
+
     /// From the node's parameters, each checked.
     pub fn from_params(p: &Params) -> Result<ClassifierParams, ParamError> {
         let max_distance = p.f64("max_distance")?;
@@ -141,10 +179,15 @@ impl ClassifierParams {
                 Err(invalid(name, "must be > 0", v))
             }
         };
-        let size_weight = p.f64("size_weight")?;
-        if !(size_weight.is_finite() && size_weight >= 0.0) {
-            return Err(invalid("size_weight", "must be >= 0", size_weight));
-        }
+        let weight = |name: &str| -> Result<f64, ParamError> {
+            let v = p.f64(name)?;
+            if v.is_finite() && v >= 0.0 {
+                Ok(v)
+            } else {
+                Err(invalid(name, "must be >= 0", v))
+            }
+        };
+        let size_weight = weight("size_weight")?;
         let min_votes = p.usize("min_votes")?;
         if min_votes == 0 || min_votes > k {
             return Err(invalid("min_votes", "must be in 1..=k", min_votes));
@@ -161,8 +204,15 @@ impl ClassifierParams {
             max_length_m: positive("max_length_m")?,
             min_top_m: p.f64("min_top_m")?,
             min_thickness: p.f64("min_thickness")?,
+            min_length_m: p.f64("min_length_m")?,
+            upright_ratio: positive("upright_ratio")?,
+            upright_width_ratio: p.f64("upright_width_ratio")?,
+            species_width_weight: weight("species_width_weight")?,
             sample_points: p.usize("sample_points")?,
             size_weight,
+            bottom_weight: weight("bottom_weight")?,
+            length_weight: weight("length_weight")?,
+            width_weight: weight("width_weight")?,
             viewpoint,
             search,
         })
@@ -184,8 +234,15 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("max_length_m", ParamValue::Double(d.max_length_m), "clusters longer than this horizontally (m) are rejected without a signature"),
         ParamSpec::new("min_top_m", ParamValue::Double(d.min_top_m), "clusters whose top is lower above the ground (m) are rejected without a signature (floor remnants, litter)"),
         ParamSpec::new("min_thickness", ParamValue::Double(d.min_thickness), "clusters flatter than this (smallest to largest principal standard deviation) are rejected without a signature (walls, boards, floor)"),
+        ParamSpec::new("min_length_m", ParamValue::Double(d.min_length_m), "clusters shorter than this along their main horizontal axis (m) are rejected without a signature (pieces split off an animal)"),
+        ParamSpec::new("upright_ratio", ParamValue::Double(d.upright_ratio), "a cluster whose top is more than this many times its length, and whose width is under upright_width_ratio of its length, is upright and thin (a person) and rejected without a signature"),
+        ParamSpec::new("upright_width_ratio", ParamValue::Double(d.upright_width_ratio), "width over length under which an upright cluster (see upright_ratio) is thin; 0: the upright test is off"),
+        ParamSpec::new("species_width_weight", ParamValue::Double(d.species_width_weight), "weight of the difference in cluster width (per metre) in the distance to the animal entries the species is voted among (libraries of version 2)"),
         ParamSpec::new("sample_points", ParamValue::Integer(d.sample_points as i64), "larger clusters are ranked on the VFH of an even sample of this many points (normals from the whole cluster); the accepted one gets its exact signature; 0: every cluster exact"),
         ParamSpec::new("size_weight", ParamValue::Double(d.size_weight), "weight of the difference in cluster height (per metre) added to the L1 VFH distance"),
+        ParamSpec::new("bottom_weight", ParamValue::Double(d.bottom_weight), "weight of the difference in the cluster's lowest point (per metre) added to the distance (libraries of version 2)"),
+        ParamSpec::new("length_weight", ParamValue::Double(d.length_weight), "weight of the difference in the cluster's length along its main horizontal axis (per metre) added to the distance (libraries of version 2)"),
+        ParamSpec::new("width_weight", ParamValue::Double(d.width_weight), "weight of the difference in the cluster's width across its main horizontal axis (per metre) added to the distance (libraries of version 2)"),
         ParamSpec::new("viewpoint", ParamValue::DoubleArray(d.viewpoint.to_vec()), "the camera in the clusters' frame, metres (segmenter ground frame: [0, 0, camera height])"),
         ParamSpec::new("search", ParamValue::String("linear".into()), "exact nearest-neighbour search: linear or kdtree"),
     ];
@@ -193,17 +250,24 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 12] = [
+pub const RANGES: [(&str, ParamRange); 19] = [
     ("min_votes", int_range(1, 100)),
     ("standing_m", double_range(-10.0, 10.0)),
     ("standing_bonus", int_range(0, 100)),
     ("sample_points", int_range(0, 1_000_000)),
     ("min_top_m", double_range(0.0, 100.0)),
     ("min_thickness", double_range(0.0, 1.0)),
+    ("min_length_m", double_range(0.0, 100.0)),
+    ("upright_ratio", double_range(0.01, 1000.0)),
+    ("upright_width_ratio", double_range(0.0, 1.0)),
+    ("species_width_weight", double_range(0.0, 10000.0)),
     ("max_distance", double_range(0.001, 1000.0)),
     ("max_top_m", double_range(0.01, 100.0)),
     ("max_length_m", double_range(0.01, 100.0)),
     ("size_weight", double_range(0.0, 10000.0)),
+    ("bottom_weight", double_range(0.0, 10000.0)),
+    ("length_weight", double_range(0.0, 10000.0)),
+    ("width_weight", double_range(0.0, 10000.0)),
     ("k", int_range(1, 100)),
     ("min_points", int_range(2, 1_000_000)),
 ];
@@ -300,7 +364,7 @@ impl Classifier {
         params: ClassifierParams,
         mut library: Library,
     ) -> Result<Classifier, ClassifyError> {
-        library.set_size_weight(params.size_weight as f32);
+        library.set_weights(params.scale_weights());
         if params.search == Search::KdTree {
             library
                 .build_tree()
@@ -331,12 +395,12 @@ impl Classifier {
         signature(points, self.library.normal_radius_m, viewpoint)
     }
 
-    /// The nearest entries and the decision for one cluster's signature and height (not
+    /// The nearest entries and the decision for one cluster's signature and scale (not
     /// yet accepted).
-    pub fn judge(&self, sig: &Vfh, top_m: f32) -> (Vec<Neighbour>, Decision) {
+    pub fn judge(&self, sig: &Vfh, scale: &Scale) -> (Vec<Neighbour>, Decision) {
         let near = self
             .library
-            .nearest(sig, top_m, self.params.k, self.params.search);
+            .nearest(sig, scale, self.params.k, self.params.search);
         let entries = self.library.entries();
         let first = &entries[near[0].index];
         let within: Vec<&Neighbour> = near
@@ -354,10 +418,33 @@ impl Classifier {
             .iter()
             .filter(|n| entries[n.index].is_animal())
             .count();
-        // The species: the most common among the animal entries within reach (ties: the
-        // nearer's); without any, the nearest entry's.
+        let candidate = animal_votes >= self.params.min_votes.max(1);
+        // The species: of a candidate, the most common among its `k` nearest animal
+        // entries by the signature, the height and the width (ties: the nearer's); of
+        // another cluster, the most common among the animal entries within reach, or
+        // without any the nearest entry's.
         let mut species = first.species.clone();
-        {
+        if candidate {
+            let w = ScaleWeights {
+                top: self.params.size_weight as f32,
+                bottom: 0.0,
+                length: 0.0,
+                width: self.params.species_width_weight as f32,
+            };
+            let animals = self.library.nearest_animals(sig, scale, self.params.k, &w);
+            let mut votes: Vec<(String, usize)> = Vec::new();
+            for n in &animals {
+                if let Some(s) = &entries[n.index].species {
+                    match votes.iter_mut().find(|(v, _)| v == s) {
+                        Some(v) => v.1 += 1,
+                        None => votes.push((s.clone(), 1)),
+                    }
+                }
+            }
+            if let Some((s, _)) = votes.iter().rev().max_by_key(|(_, n)| *n) {
+                species = Some(s.clone());
+            }
+        } else {
             let mut votes: Vec<(String, usize)> = Vec::new();
             for n in &within {
                 let e = &entries[n.index];
@@ -372,7 +459,6 @@ impl Classifier {
                 species = Some(s.clone());
             }
         }
-        let candidate = animal_votes >= self.params.min_votes.max(1);
         let decision = Decision {
             label: 0,
             points: 0,
@@ -415,7 +501,7 @@ impl Classifier {
         let cap = self.params.sample_points;
         for (label, points) in groups {
             let shape = shape_features(&points);
-            let top_m = shape.top_m;
+            let scale = shape.scale();
             let sampled = cap > 0 && points.len() > cap;
             let mut d = if points.len() < self.params.min_points || !self.plausible(&shape) {
                 None
@@ -426,7 +512,7 @@ impl Classifier {
                     self.signature(&points, viewpoint)
                 };
                 match sig {
-                    Ok(sig) => Some(self.judge(&sig, top_m).1),
+                    Ok(sig) => Some(self.judge(&sig, &scale).1),
                     Err(ClassifyError::Vfh(VfhError::TooFewPoints { .. })) => None,
                     Err(e) => return Err(e),
                 }
@@ -449,10 +535,11 @@ impl Classifier {
             d.points = points.len();
             d.range_m = horizontal_range(&points, viewpoint);
             decisions.push(d);
-            clouds.push((points, top_m, sampled));
+            clouds.push((points, scale, sampled));
         }
         // The candidate with the most animal entries among its neighbours, a standing
-        // one's counted with the bonus; ties: the larger cluster, then the nearer.
+        // one's counted with the bonus; ties: the nearer (a second animal is behind the
+        // first), then the larger.
         let score = |d: &Decision| {
             d.animal_votes
                 + if d.standing {
@@ -468,17 +555,17 @@ impl Classifier {
             .max_by(|a, b| {
                 score(a.1)
                     .cmp(&score(b.1))
-                    .then(a.1.points.cmp(&b.1.points))
                     .then(b.1.range_m.total_cmp(&a.1.range_m))
+                    .then(a.1.points.cmp(&b.1.points))
             })
             .map(|(i, _)| i);
         if let Some(i) = best {
             // The accepted cluster's own, exact signature (PCL's, every point) gives its
             // species, distance and confidence when it was ranked on a sample.
-            let (points, top_m, sampled) = &clouds[i];
+            let (points, scale, sampled) = &clouds[i];
             if *sampled {
                 let sig = self.signature(points, viewpoint)?;
-                let exact = self.judge(&sig, *top_m).1;
+                let exact = self.judge(&sig, scale).1;
                 let d = &mut decisions[i];
                 // When the exact signature has no animal entry within reach, the
                 // sample's species stands.
@@ -498,12 +585,18 @@ impl Classifier {
 
 impl Classifier {
     /// The cheap shape test before any normal is estimated: false for a cluster no
-    /// animal could be (too high, too long, flat like a wall or a floor, too low).
+    /// animal could be (too high, too long, too short, flat like a wall or a floor, too
+    /// low, or upright and thin like a standing person).
     pub fn plausible(&self, g: &ShapeFeatures) -> bool {
+        let length = f64::from(g.length_m);
+        let upright = f64::from(g.top_m) > self.params.upright_ratio * length
+            && f64::from(g.width_m) < self.params.upright_width_ratio * length;
         f64::from(g.top_m) <= self.params.max_top_m
             && f64::from(g.diagonal_m) <= self.params.max_length_m
             && f64::from(g.thickness()) >= self.params.min_thickness
             && f64::from(g.top_m) >= self.params.min_top_m
+            && length >= self.params.min_length_m
+            && !upright
     }
 }
 
@@ -620,6 +713,16 @@ pub struct ShapeFeatures {
 }
 
 impl ShapeFeatures {
+    /// The scale columns of a library entry (version 2).
+    pub fn scale(&self) -> Scale {
+        Scale {
+            top_m: self.top_m,
+            bottom_m: self.bottom_m,
+            length_m: self.length_m,
+            width_m: self.width_m,
+        }
+    }
+
     /// Smallest to largest principal standard deviation: near 0 for a plane or a bar.
     pub fn thickness(&self) -> f32 {
         self.sigma[2] / self.sigma[0].max(1e-6)
@@ -686,5 +789,60 @@ pub fn shape_features(points: &[[f32; 3]]) -> ShapeFeatures {
         diagonal_m: (dx * dx + dy * dy).sqrt(),
         sigma,
         normal_z,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The surface of an axis-aligned box standing on the ground, every 2 cm.
+    fn box_points(length: f32, width: f32, height: f32, lift: f32) -> Vec<[f32; 3]> {
+        let mut v = Vec::new();
+        let step = 0.02;
+        let n = |x: f32| (x / step).round() as usize;
+        for i in 0..=n(length) {
+            for k in 0..=n(height) {
+                let (x, z) = (i as f32 * step, lift + k as f32 * step);
+                v.push([x, 0.0, z]);
+                v.push([x, width, z]);
+            }
+        }
+        for j in 0..=n(width) {
+            for k in 0..=n(height) {
+                let (y, z) = (j as f32 * step, lift + k as f32 * step);
+                v.push([0.0, y, z]);
+                v.push([length, y, z]);
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn the_shape_test_rejects_upright_thin_and_short_clusters() {
+        let c = Classifier::new(ClassifierParams::default()).expect("the shipped library loads");
+        let plausible = |l, w, h, lift| c.plausible(&shape_features(&box_points(l, w, h, lift)));
+        // a cow from the side, and end-on (as wide as long)
+        assert!(plausible(1.8, 0.5, 1.4, 0.0));
+        assert!(plausible(0.6, 0.5, 1.4, 0.0));
+        // a standing person: 1.7 m tall, 0.5 m across, 0.2 m deep
+        assert!(!plausible(0.5, 0.2, 1.7, 0.0));
+        // a piece split off an animal: 0.2 m long
+        assert!(!plausible(0.2, 0.15, 0.9, 0.0));
+        // off: the upright test needs a width share above 0
+        let mut p = ClassifierParams::default();
+        p.upright_width_ratio = 0.0;
+        let c = Classifier::new(p).expect("loads");
+        assert!(c.plausible(&shape_features(&box_points(0.5, 0.2, 1.7, 0.0))));
+    }
+
+    #[test]
+    fn scale_is_the_shape_features_columns() {
+        let g = shape_features(&box_points(1.6, 0.4, 1.2, 0.1));
+        let s = g.scale();
+        assert!((s.top_m - 1.3).abs() < 1e-3, "{s:?}");
+        assert!((s.bottom_m - 0.1).abs() < 1e-3, "{s:?}");
+        assert!((s.length_m - 1.6).abs() < 1e-3, "{s:?}");
+        assert!((s.width_m - 0.4).abs() < 1e-3, "{s:?}");
     }
 }

@@ -6,7 +6,7 @@
 //! |---|---|---|---|
 //! | VFH signature | [`mod@vfh`] | PCL 1.13 `VFHEstimation` (`VFHSignature308`) | `tests/vfh_pcl.rs`, beside `pcl_normal_estimation` + `pcl_vfh_estimation` |
 //! | model library | [`library`] | the paper's labelled signatures; a versioned text file, exact L1 k-nearest (linear or kiddo) | unit tests against brute force; `vfh_library info` |
-//! | the decision | [`classifier`] | nearest neighbours within a distance threshold (the paper), plus the cluster's height; the candidate with the most animal votes, standing ones first | `vfh_library confusion` on held-out simulated scenes; `tests/vfh_classifier.rs` |
+//! | the decision | [`classifier`] | nearest neighbours within a distance threshold (the paper), plus the cluster's height; a shape test first (upright and thin, too short, flat ...); the candidate with the most animal votes, standing ones first, the nearer on a tie; the species among the nearest animal entries by signature, height and width | `vfh_library confusion` on held-out simulated scenes; `tests/vfh_classifier.rs` |
 //! | the chains' pick | [`pick`] | the accepted cluster, or the largest (bypass) | `accuracy`, `scan` |
 //! | labelled scenes | [`scenes`] | the simulator, the filter chain and the segmenter, truth from the scene | the library build and the confusion table |
 
@@ -19,5 +19,5 @@ pub mod vfh;
 pub use classifier::{
     signature, Classifier, ClassifierParams, ClassifyError, Decision, DEFAULT_LIBRARY,
 };
-pub use library::{Entry, Library, LibraryError, Neighbour, Search};
+pub use library::{Entry, Library, LibraryError, Neighbour, Scale, ScaleWeights, Search};
 pub use vfh::{pair_features, vfh, Vfh, VfhError, VfhParams, VFH_LEN};
