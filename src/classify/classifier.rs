@@ -830,8 +830,10 @@ mod tests {
         // a piece split off an animal: 0.2 m long
         assert!(!plausible(0.2, 0.15, 0.9, 0.0));
         // off: the upright test needs a width share above 0
-        let mut p = ClassifierParams::default();
-        p.upright_width_ratio = 0.0;
+        let p = ClassifierParams {
+            upright_width_ratio: 0.0,
+            ..ClassifierParams::default()
+        };
         let c = Classifier::new(p).expect("loads");
         assert!(c.plausible(&shape_features(&box_points(0.5, 0.2, 1.7, 0.0))));
     }

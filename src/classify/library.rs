@@ -677,7 +677,7 @@ impl Library {
             }
         }
         format.ok_or(LibraryError::MissingHeader("format"))?;
-        let version = Some(version.ok_or(LibraryError::MissingHeader("version"))?);
+        let version = version.ok_or(LibraryError::MissingHeader("version"))?;
         bins.ok_or(LibraryError::MissingHeader("bins"))?;
         viewpoint.ok_or(LibraryError::MissingHeader("viewpoint"))?;
         let radius = radius.ok_or(LibraryError::MissingHeader("normal_radius_m"))?;
@@ -692,7 +692,7 @@ impl Library {
             });
         }
         let mut lib = Library::new(radius, entries)?;
-        lib.version = version.unwrap_or(VERSION);
+        lib.version = version;
         Ok(lib)
     }
 }
