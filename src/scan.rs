@@ -1168,6 +1168,14 @@ pub fn find_ground(
     }
     let animal = match params.pick {
         Pick::Largest => animal,
+        // The hooves ground was found from this cluster's own legs: it is the animal,
+        // whatever a piece of it above the soles looks like to the classifier.
+        Pick::Classifier if source == GroundSource::Hooves => {
+            notes.push(
+                "animal: the cluster whose legs gave the ground (the classifier not asked)".into(),
+            );
+            animal
+        }
         Pick::Classifier => {
             let eye = canon_from_world.apply(&Vector3::from(params.viewpoint.unwrap_or([0.0; 3])));
             classified_animal(&pts, animal, plane_c, &eye, params, &mut notes)?

@@ -502,6 +502,33 @@ fn floorless_bull_and_lamb_stand_level() -> Result<()> {
     Ok(())
 }
 
+/// A floorless bull in a frame where, above its soles, it falls apart into two thick
+/// clusters: the one whose legs gave the ground is measured, not the piece the
+/// classifier liked better (that piece measured every height about 40 % short). The
+/// margin is 1 percentage point, not the 0.5 (see the ignored test below).
+#[test]
+fn floorless_bull_is_measured_whole_in_a_frame_where_it_splits() -> Result<()> {
+    let params = ScanParams::default();
+    let sp: Species = "cattle".parse().map_err(anyhow::Error::msg)?;
+    let (views, truth) = rig("cattle", "bull", 4)?;
+    let dir = tmp()?;
+    let inputs = write_views(dir.path(), &views, &Rigid::identity())?;
+    let with_floor = scan_files(&inputs, sp, GroundHint::None, &params)?;
+    let path = dir.path().join("fused.ply");
+    std::fs::write(
+        &path,
+        open3d_ply(&fused(&views, &random_rigid(41), Label::is_animal)),
+    )?;
+    let input = ScanInput {
+        cloud: path,
+        pose: None,
+    };
+    let cropped = scan_files(&[input], sp, GroundHint::None, &params)?;
+    assert_eq!(cropped.grounded.source, GroundSource::Hooves);
+    assert_close("bull, random frame 41", &cropped, &with_floor, &truth, 0.01);
+    Ok(())
+}
+
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
