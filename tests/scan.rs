@@ -502,6 +502,28 @@ fn floorless_bull_and_lamb_stand_level() -> Result<()> {
     Ok(())
 }
 
+/// The animal points of `views`, fused in `world_from_barn`, written as an Open3D-style
+/// PLY file `name` in `dir` and scanned as one cloud without pose or ground hint.
+fn scan_fused(
+    dir: &Path,
+    name: &str,
+    views: &[View],
+    world_from_barn: &Rigid,
+    species: Species,
+    params: &ScanParams,
+) -> Result<ScanResult> {
+    let path = dir.join(name);
+    std::fs::write(
+        &path,
+        open3d_ply(&fused(views, world_from_barn, Label::is_animal)),
+    )?;
+    let input = ScanInput {
+        cloud: path,
+        pose: None,
+    };
+    Ok(scan_files(&[input], species, GroundHint::None, params)?)
+}
+
 /// A floorless bull in a frame where, above its soles, it falls apart into two thick
 /// clusters: the one whose legs gave the ground is measured, not the piece the
 /// classifier liked better (that piece measured every height about 40 % short). The
@@ -514,16 +536,14 @@ fn floorless_bull_is_measured_whole_in_a_frame_where_it_splits() -> Result<()> {
     let dir = tmp()?;
     let inputs = write_views(dir.path(), &views, &Rigid::identity())?;
     let with_floor = scan_files(&inputs, sp, GroundHint::None, &params)?;
-    let path = dir.path().join("fused.ply");
-    std::fs::write(
-        &path,
-        open3d_ply(&fused(&views, &random_rigid(41), Label::is_animal)),
+    let cropped = scan_fused(
+        dir.path(),
+        "fused.ply",
+        &views,
+        &random_rigid(41),
+        sp,
+        &params,
     )?;
-    let input = ScanInput {
-        cloud: path,
-        pose: None,
-    };
-    let cropped = scan_files(&[input], sp, GroundHint::None, &params)?;
     assert_eq!(cropped.grounded.source, GroundSource::Hooves);
     assert_close("bull, random frame 41", &cropped, &with_floor, &truth, 0.01);
     Ok(())
@@ -542,16 +562,8 @@ fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
         let inputs = write_views(dir.path(), &views, &Rigid::identity())?;
         let with_floor = scan_files(&inputs, sp, GroundHint::None, &params)?;
         for (k, world_from_barn) in [z_down(), random_rigid(41)].iter().enumerate() {
-            let path = dir.path().join(format!("fused{k}.ply"));
-            std::fs::write(
-                &path,
-                open3d_ply(&fused(&views, world_from_barn, Label::is_animal)),
-            )?;
-            let input = ScanInput {
-                cloud: path,
-                pose: None,
-            };
-            let cropped = scan_files(&[input], sp, GroundHint::None, &params)?;
+            let name = format!("fused{k}.ply");
+            let cropped = scan_fused(dir.path(), &name, &views, world_from_barn, sp, &params)?;
             assert_eq!(cropped.grounded.source, GroundSource::Hooves);
             assert!(cropped.measurement.confidence < with_floor.measurement.confidence);
             assert_close(
