@@ -135,18 +135,30 @@ const FRAME_LENGTH_MAX_ERROR: f64 = 0.1;
 fn length_right_or_nan(outcomes: &[Outcome]) {
     for o in outcomes {
         let m = o.measured.as_ref().expect("measured");
-        let (truth, got) = (o.truth.body_length, m.body_length_m);
-        if got.is_finite() {
-            assert!(
-                (got / truth - 1.0).abs() <= FRAME_LENGTH_MAX_ERROR,
-                "{} {}: body length {got:.3} m against {truth:.3} m ({:+.1}%), not NaN",
-                o.case.species,
-                o.case.build,
-                100.0 * (got / truth - 1.0)
-            );
-        } else {
-            assert!(m.confidence < 0.8, "body length NaN lowers the confidence");
-        }
+        right_or_nan(
+            o,
+            "body_length",
+            o.truth.body_length,
+            m.body_length_m,
+            FRAME_LENGTH_MAX_ERROR,
+        );
+    }
+}
+
+/// `got` (dimension `name` of outcome `o`) is within `max_error` of `truth`, or NaN
+/// with the confidence lowered.
+fn right_or_nan(o: &Outcome, name: &str, truth: f64, got: f64, max_error: f64) {
+    let m = o.measured.as_ref().expect("measured");
+    if got.is_finite() {
+        assert!(
+            (got / truth - 1.0).abs() <= max_error,
+            "{} {}: {name} {got:.3} m against {truth:.3} m ({:+.1}%), not NaN",
+            o.case.species,
+            o.case.build,
+            100.0 * (got / truth - 1.0)
+        );
+    } else {
+        assert!(m.confidence < 0.8, "{name} NaN lowers the confidence");
     }
 }
 
@@ -186,18 +198,7 @@ fn never_silently_wrong(outcomes: &[Outcome]) {
             ("rump_width", t.rump_width, m.rump_width_m),
             ("heart_girth", t.heart_girth, m.heart_girth_m),
         ] {
-            if got.is_finite() {
-                let err = (got / truth - 1.0).abs();
-                assert!(
-                    err <= ONE_SIDE_MAX_ERROR,
-                    "{} {}: {name} {got:.3} m against {truth:.3} m ({:+.1}%) from one side, not NaN",
-                    o.case.species,
-                    o.case.build,
-                    100.0 * (got / truth - 1.0)
-                );
-            } else {
-                assert!(m.confidence < 0.8, "{name} NaN lowers the confidence");
-            }
+            right_or_nan(o, name, truth, got, ONE_SIDE_MAX_ERROR);
         }
     }
 }
