@@ -3,7 +3,8 @@
 //! cameras, takes their extrinsics from /tf_static and publishes the model in the barn
 //! frame, which `topic echo` receives.
 //!
-//! ROS_DOMAIN_ID 61.
+//! ROS_DOMAIN_ID 220-229 (by process id), a range no other test uses, so a second copy
+//! of the suite running at the same time rarely shares it.
 
 #[path = "support/process.rs"]
 mod process;
@@ -53,7 +54,8 @@ fn dry_run_shows_three_cameras_three_filters_the_stitcher_and_the_measurer() {
 #[test]
 fn the_rig_publishes_one_model_in_the_barn_frame() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let domain = "61";
+    let domain = (220 + std::process::id() % 10).to_string();
+    let domain = domain.as_str();
     let echo_out = dir.path().join("echo.txt");
     let mut echo = Command::new(env!("CARGO_BIN_EXE_topic"))
         .args(["echo", "/barn/animal/model", "--once", "--timeout", "90"])
