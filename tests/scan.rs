@@ -941,6 +941,12 @@ fn floorless_table() -> Result<()> {
             .map(|((n, a), t)| format!("{}={:+.2}", &n[..n.len() - 2], 100.0 * (a - t) / t))
             .collect();
         println!("{name} floor - truth: {}", cells.join(" "));
+        let barn = fused(&views, &Rigid::identity(), Label::is_animal);
+        let c = barn
+            .iter()
+            .map(|p| Vector3::new(p[0], p[1], p[2]))
+            .sum::<Vector3<f64>>()
+            / barn.len().max(1) as f64;
         for (k, w) in [
             z_down(),
             random_rigid(41),
@@ -955,10 +961,17 @@ fn floorless_table() -> Result<()> {
             let r = scan_points(&points, 1, sp, GroundHint::None, &params);
             show(&format!("floorless {k}"), &r);
             if let Ok(r) = &r {
-                let (angle, offset) = plane_error(r.grounded.plane_world, world_floor(w));
+                let (angle, _) = plane_error(r.grounded.plane_world, world_floor(w));
+                // The found ground in the barn frame (the animal faces +x): its pitch
+                // (positive: it rises towards the head) and roll, and its height under the
+                // animal's centroid.
+                let b = w.inverse().apply_plane(r.grounded.plane_world);
+                let z = -(b[3] + b[0] * c.x + b[1] * c.y) / b[2];
                 println!(
-                    "    ground {angle:.3} deg, {:.1} mm off the floor",
-                    1e3 * offset
+                    "    ground {angle:.3} deg (pitch {:+.3}, roll {:+.3}), {:+.1} mm at the animal's centroid",
+                    (-b[0]).atan2(b[2]).to_degrees(),
+                    b[1].atan2(b[2]).to_degrees(),
+                    1e3 * z
                 );
             }
             let pts = fused(&views, w, |l| l.is_animal() && l != Label::Leg);
