@@ -15,6 +15,7 @@
 //! and the median triangulation time (PCL's as it prints it, without file reading).
 //!
 //! `mesh_bench [--runs N] [--data DIR] [--keep OUT] [--raw-cow] [--no-flying-pixels]`
+//! or `mesh_bench --once DIR [--triangles OUT]`
 //! (`--keep OUT`: the PCD files both meshers read, with and without normals, are left in
 //! directory OUT, for profiling on the same inputs; `--raw-cow`:
 //! the cow's frames without the statistical outlier filter, sensor outliers and flying
@@ -22,6 +23,13 @@
 //! off, to show what sets its Hausdorff distance); DIR holds `pcl/` and `stanford_bunny/`; default
 //! the crate's `tests/data`). PCL's tools are optional: without them only our columns
 //! are filled.
+//!
+//! `--once DIR`: no comparison; each `*_normals.pcd` file in DIR (as `--keep` leaves them)
+//! is meshed once by ours (triangulation and closing loops of at most 30 edges), for
+//! counting instructions under a profiler on the bench's inputs; `--triangles OUT`
+//! writes each mesh's triangles to `OUT/<name>.txt`, one a line, each rotated to start
+//! at its lowest vertex and the lines sorted, so two versions' meshes can be compared
+//! triangle for triangle.
 
 use anyhow::{bail, Context, Result};
 use livestock_perception::camera::{CameraModel, Pose, SimConfig, Simulator, Species, Vec3};
@@ -31,7 +39,9 @@ use livestock_perception::filter::{voxel_grid, StatisticalParams, VoxelParams};
 use livestock_perception::io::{read_cloud, write_cloud};
 use livestock_perception::mesh::vtk::parse_vtk;
 use livestock_perception::mesh::{fill_holes, greedy_projection, quality, GreedyParams, Mesh};
-use livestock_perception::normals::{add_normal_fields, estimate_normals, NormalParams};
+use livestock_perception::normals::{
+    add_normal_fields, estimate_normals, normals_from_fields, NormalParams,
+};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use std::time::{Duration, Instant};
@@ -175,6 +185,8 @@ fn run() -> Result<()> {
     let mut flying = true;
     let mut data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let mut keep: Option<PathBuf> = None;
+    let mut once: Option<PathBuf> = None;
+    let mut triangles: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut value = || args.next().with_context(|| format!("{a} needs a value"));
@@ -184,11 +196,19 @@ fn run() -> Result<()> {
             "--keep" => keep = Some(PathBuf::from(value()?)),
             "--raw-cow" => raw = true,
             "--no-flying-pixels" => flying = false,
+            "--once" => once = Some(PathBuf::from(value()?)),
+            "--triangles" => triangles = Some(PathBuf::from(value()?)),
             other => bail!("unknown argument '{other}' (see the source's header)"),
         }
     }
     if runs == 0 {
         bail!("--runs must be > 0");
+    }
+    if let Some(dir) = once {
+        return mesh_once(&dir, triangles.as_deref());
+    }
+    if triangles.is_some() {
+        bail!("--triangles needs --once");
     }
     let gp3 = tool("pcl_gp3_surface");
     let hd = tool("pcl_compute_hausdorff");
@@ -346,6 +366,69 @@ fn run() -> Result<()> {
     }
     if keep.is_none() {
         std::fs::remove_dir_all(&dir).ok();
+    }
+    Ok(())
+}
+
+/// `--once`: each `*_normals.pcd` in `dir` meshed once, holes of at most 30 edges
+/// closed; with `out`, the sorted triangle lists written there.
+fn mesh_once(dir: &Path, out: Option<&Path>) -> Result<()> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("--once {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.ends_with("_normals.pcd"))
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("no *_normals.pcd file in {}", dir.display());
+    }
+    if let Some(o) = out {
+        std::fs::create_dir_all(o).with_context(|| format!("--triangles {}", o.display()))?;
+    }
+    let params = GreedyParams::default();
+    for f in files {
+        let cloud = read_cloud(&f)?;
+        let nrm: Vec<[f32; 3]> = normals_from_fields(&cloud)
+            .with_context(|| format!("{}: no normal_x/y/z fields", f.display()))?
+            .iter()
+            .map(|n| n.normal)
+            .collect();
+        let t = Instant::now();
+        let mut mesh = greedy_projection(cloud.points(), &nrm, &params)?;
+        fill_holes(&mut mesh, 30);
+        let took = t.elapsed();
+        let name = f
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .trim_end_matches("_normals.pcd")
+            .to_string();
+        println!(
+            "{name}: {} points, {} triangles, {:.1} ms",
+            cloud.len(),
+            mesh.triangles.len(),
+            took.as_secs_f64() * 1e3
+        );
+        if let Some(o) = out {
+            let mut lines: Vec<[u32; 3]> = mesh
+                .triangles
+                .iter()
+                .map(|t| {
+                    let k = (0..3).min_by_key(|&k| t[k]).unwrap_or(0);
+                    [t[k], t[(k + 1) % 3], t[(k + 2) % 3]]
+                })
+                .collect();
+            lines.sort_unstable();
+            let text: String = lines
+                .iter()
+                .map(|t| format!("{} {} {}\n", t[0], t[1], t[2]))
+                .collect();
+            std::fs::write(o.join(format!("{name}.txt")), text)?;
+        }
     }
     Ok(())
 }
