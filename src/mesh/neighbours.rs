@@ -3,7 +3,7 @@
 //! PCL's k-nearest search returns it) of those within `min(search_radius, mu * d1)`,
 //! `d1` the distance to its nearest other point.
 //!
-//! The grid's cells are squares in x and y of about `mu` point spacings (the spacing
+//! The grid's cells are squares in x and y of about 1.6 `mu` point spacings (the spacing
 //! estimated from how many points share a search-radius cube; at most the search
 //! radius), each a column of points sorted by height. A point's nearest neighbour is
 //! sought within a ball around it of 1.5 times the previous point's `d1` (clouds come
@@ -12,12 +12,13 @@
 //! ball doubles, up to the search radius. The neighbours then come from the ball of the
 //! threshold radius (the first ball's points reused when it is wide enough and not more
 //! than twice too wide). A ball is searched column by column, each column only over the
-//! heights the ball spans above it (found by binary search in a long column; a short
-//! one is read whole). The columns lie in the order of their place in the bounding
-//! box's x-y extent (y fastest, so neighbouring columns are near in memory) when it has
-//! at most four columns per point, else hashed into two buckets per point (a box
-//! mostly empty, as a few stray points far out make it), a bucket's points sorted by
-//! column, then by height. Distances are squared, in `f32`, summed x, y, z in that
+//! heights the ball spans above it (found by binary search in a long column, on the
+//! heights alone in `f32`, the span's ends rounded outward; a short one is read whole).
+//! The columns lie in the order of their place in the bounding box's x-y extent (y
+//! fastest, so neighbouring columns are near in memory) when it has at most four
+//! columns per point, else hashed into two buckets per point (a box mostly empty, as a
+//! few stray points far out make it), a bucket's points sorted by column, then by
+//! height. Distances are squared, in `f32`, summed x, y, z in that
 //! order as the kd-tree computes them, so every threshold decides as the kd-tree's
 //! search did; ties in
 //! distance go by index.
@@ -35,6 +36,8 @@ pub(crate) struct NeighbourGrid {
     /// column key, then by z.
     start: Vec<u32>,
     points: Vec<[f32; 3]>,
+    /// The points' heights (z), for the searches along a column.
+    heights: Vec<f32>,
     keys: Vec<u64>,
     ids: Vec<u32>,
     /// The first point's nearest-neighbour search radius, m (a cell).
@@ -42,6 +45,10 @@ pub(crate) struct NeighbourGrid {
     /// Each input point's place in `points`.
     slot: Vec<u32>,
 }
+
+/// A cell's side in `mu` point spacings (with `mu` at most 4): wider cells mean fewer
+/// columns per search and more points tested in each; only the time depends on it.
+const CELL_IN_MU_SPACINGS: f64 = 1.6;
 
 /// Most cells along one axis (the cell grows for clouds wider than this many cells, so
 /// the packed keys stay exact).
@@ -89,8 +96,8 @@ fn dist_sq(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 }
 
 impl NeighbourGrid {
-    /// The grid over `points` (all finite), cells of `mu` (at most 4) point spacings,
-    /// at most `radius` (> 0).
+    /// The grid over `points` (all finite), cells of [`CELL_IN_MU_SPACINGS`] `mu` (at
+    /// most 4) point spacings, at most `radius` (> 0).
     pub(crate) fn new(points: &[[f32; 3]], radius: f64, mu: f64) -> NeighbourGrid {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
@@ -116,7 +123,7 @@ impl NeighbourGrid {
         keys.dedup();
         let occupancy = points.len() as f64 / keys.len().max(1) as f64;
         let spacing = coarse / occupancy.max(1.0).sqrt();
-        let cell = (mu.min(4.0) * spacing)
+        let cell = (CELL_IN_MU_SPACINGS * mu.min(4.0) * spacing)
             .min(radius)
             .max(floor)
             .max(f64::MIN_POSITIVE);
@@ -205,6 +212,7 @@ impl NeighbourGrid {
                 None => [(1 << 21) - 1; 2],
             },
             start,
+            heights: sorted_points.iter().map(|p| p[2]).collect(),
             points: sorted_points,
             keys: sorted_keys,
             ids: order,
@@ -266,15 +274,24 @@ impl NeighbourGrid {
                 }
                 // The heights the ball spans over this column.
                 let h = rest.sqrt() + slack;
-                let (z_lo, z_hi) = (qd[2] - h, qd[2] + h);
-                let column = &self.points[s..e];
                 // A short column is read whole (cheaper than two binary searches).
                 let (k0, k1) = if e - s <= SHORT_COLUMN {
                     (s, e)
                 } else {
+                    // The span's ends in f32, rounded outward (a point at an end is
+                    // only tested, never lost).
+                    let (z_lo, z_hi) = (qd[2] - h, qd[2] + h);
+                    let (mut lo, mut hi) = (z_lo as f32, z_hi as f32);
+                    if f64::from(lo) > z_lo {
+                        lo = lo.next_down();
+                    }
+                    if f64::from(hi) < z_hi {
+                        hi = hi.next_up();
+                    }
+                    let column = &self.heights[s..e];
                     (
-                        s + column.partition_point(|p| f64::from(p[2]) < z_lo),
-                        s + column.partition_point(|p| f64::from(p[2]) <= z_hi),
+                        s + column.partition_point(|&z| z < lo),
+                        s + column.partition_point(|&z| z <= hi),
                     )
                 };
                 for k in k0..k1 {
