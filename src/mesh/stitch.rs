@@ -188,16 +188,30 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
     // Most votes first, then the best smallest angle, then by corners: sorted on a packed
     // key (votes and the angle's bits, inverted so larger comes first; the angle is >= 0),
     // the rare runs of equal keys then by corners.
-    let mut order: Vec<(u64, u32)> = groups
-        .iter()
-        .enumerate()
-        .map(|(k, g)| {
-            let primary = (u64::from(3u32.saturating_sub(g.0).min(3)) << 32)
-                | u64::from(!g.1.max(0.0).to_bits());
-            (primary, k as u32)
-        })
-        .collect();
-    order.sort_unstable();
+    let primary = |g: &(u32, f32, [u32; 3], [u32; 3])| {
+        (u64::from(3u32.saturating_sub(g.0).min(3)) << 32) | u64::from(!g.1.max(0.0).to_bits())
+    };
+    let mut order: Vec<(u64, u32)> = if groups.len() < 1 << 30 {
+        // The 34-bit key and the 30-bit index in one word: the same order, sorted faster.
+        let mut packed: Vec<u64> = groups
+            .iter()
+            .enumerate()
+            .map(|(k, g)| (primary(g) << 30) | k as u64)
+            .collect();
+        packed.sort_unstable();
+        packed
+            .iter()
+            .map(|&p| (p >> 30, (p & ((1 << 30) - 1)) as u32))
+            .collect()
+    } else {
+        let mut o: Vec<(u64, u32)> = groups
+            .iter()
+            .enumerate()
+            .map(|(k, g)| (primary(g), k as u32))
+            .collect();
+        o.sort_unstable();
+        o
+    };
     let mut run = 0;
     while run < order.len() {
         let end = run + order[run..].partition_point(|o| o.0 == order[run].0);
