@@ -3,7 +3,7 @@
 //! PCL's k-nearest search returns it) of those within `min(search_radius, mu * d1)`,
 //! `d1` the distance to its nearest other point.
 //!
-//! The grid's cells are squares in x and y of about 1.6 `mu` point spacings (the spacing
+//! The grid's cells are squares in x and y of about `mu` point spacings (the spacing
 //! estimated from how many points share a search-radius cube; at most the search
 //! radius), each a column of points sorted by height. A point's nearest neighbour is
 //! sought within a ball around it of 1.5 times the previous point's `d1` (clouds come
@@ -45,10 +45,6 @@ pub(crate) struct NeighbourGrid {
     /// Each input point's place in `points`.
     slot: Vec<u32>,
 }
-
-/// A cell's side in `mu` point spacings (with `mu` at most 4): wider cells mean fewer
-/// columns per search and more points tested in each; only the time depends on it.
-const CELL_IN_MU_SPACINGS: f64 = 1.6;
 
 /// Most cells along one axis (the cell grows for clouds wider than this many cells, so
 /// the packed keys stay exact).
@@ -96,8 +92,8 @@ fn dist_sq(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 }
 
 impl NeighbourGrid {
-    /// The grid over `points` (all finite), cells of [`CELL_IN_MU_SPACINGS`] `mu` (at
-    /// most 4) point spacings, at most `radius` (> 0).
+    /// The grid over `points` (all finite), cells of `mu` (at most 4) point spacings,
+    /// at most `radius` (> 0).
     pub(crate) fn new(points: &[[f32; 3]], radius: f64, mu: f64) -> NeighbourGrid {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
@@ -123,7 +119,7 @@ impl NeighbourGrid {
         keys.dedup();
         let occupancy = points.len() as f64 / keys.len().max(1) as f64;
         let spacing = coarse / occupancy.max(1.0).sqrt();
-        let cell = (CELL_IN_MU_SPACINGS * mu.min(4.0) * spacing)
+        let cell = (mu.min(4.0) * spacing)
             .min(radius)
             .max(floor)
             .max(f64::MIN_POSITIVE);
