@@ -34,6 +34,8 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | `min_votes` | 3 | animal entries among the `k` (within `max_distance`) that make a cluster a candidate |
 /// | `standing_m` | 0.15 | a cluster whose lowest point is below this height (m) stands on the ground |
 /// | `standing_bonus` | 3 | votes added to a standing candidate's when the candidates are ranked |
+/// | `solid_fill` | 0 (off) | a standing cluster whose silhouette is at least this wide low down (0.1-0.35 of its top) as at its trunk (0.55-0.85: [`Silhouette::low_fill`]) has a full side down to the ground, no legs under a trunk, and gets no standing bonus (a bale, a bin; standing animals measure 0.1-0.4, bales and bins mostly over 0.9); 0: off |
+/// | `behind_m` | 0 (off) | a candidate whose bearings overlap a nearer, not solid candidate's and whose nearest point is more than this much farther away is behind it (a second animal) and gets no standing bonus; 0: off |
 /// | `min_points` | 30 | a smaller cluster is rejected without a signature |
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
 /// | `max_length_m` | 4.0 | a cluster whose horizontal extent (bounding-box diagonal) is longer is rejected without a signature |
@@ -64,6 +66,11 @@ pub struct ClassifierParams {
     pub standing_m: f64,
     /// Votes added to a standing candidate's for the ranking.
     pub standing_bonus: usize,
+    /// Low fill from which a standing cluster is solid (no bonus); 0: off.
+    pub solid_fill: f64,
+    /// How much farther a candidate overlapping a nearer one must be to be behind it
+    /// (no bonus), metres; 0: off.
+    pub behind_m: f64,
     /// Smallest cluster considered.
     pub min_points: usize,
     /// Highest cluster top considered, metres.
@@ -107,6 +114,8 @@ impl Default for ClassifierParams {
             min_votes: 3,
             standing_m: 0.15,
             standing_bonus: 3,
+            solid_fill: 0.0,
+            behind_m: 0.0,
             min_points: 30,
             max_top_m: 2.5,
             max_length_m: 4.0,
@@ -199,6 +208,8 @@ impl ClassifierParams {
             min_votes,
             standing_m: p.f64("standing_m")?,
             standing_bonus: p.usize("standing_bonus")?,
+            solid_fill: weight("solid_fill")?,
+            behind_m: weight("behind_m")?,
             min_points: p.usize("min_points")?.max(2),
             max_top_m: positive("max_top_m")?,
             max_length_m: positive("max_length_m")?,
@@ -229,6 +240,8 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("min_votes", ParamValue::Integer(d.min_votes as i64), "animal entries among the k nearest (within max_distance) that make a cluster a candidate (1..=k)"),
         ParamSpec::new("standing_m", ParamValue::Double(d.standing_m), "a cluster whose lowest point is below this height (m) stands on the ground"),
         ParamSpec::new("standing_bonus", ParamValue::Integer(d.standing_bonus as i64), "votes added to a standing candidate's when the candidates are ranked (a second animal behind the first has its legs hidden)"),
+        ParamSpec::new("solid_fill", ParamValue::Double(d.solid_fill), "a standing cluster whose silhouette is at least this wide low down (0.1-0.35 of its top) as at its trunk (0.55-0.85) has a full side down to the ground (a bale, a bin) and gets no standing bonus; 0: off"),
+        ParamSpec::new("behind_m", ParamValue::Double(d.behind_m), "a candidate whose bearings overlap a nearer, not solid candidate's and whose nearest point is more than this (m) farther is behind it (a second animal) and gets no standing bonus; 0: off"),
         ParamSpec::new("min_points", ParamValue::Integer(d.min_points as i64), "clusters with fewer points are rejected without a signature"),
         ParamSpec::new("max_top_m", ParamValue::Double(d.max_top_m), "clusters reaching higher above the ground (m) are rejected without a signature"),
         ParamSpec::new("max_length_m", ParamValue::Double(d.max_length_m), "clusters longer than this horizontally (m) are rejected without a signature"),
@@ -250,8 +263,10 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 19] = [
+pub const RANGES: [(&str, ParamRange); 21] = [
     ("min_votes", int_range(1, 100)),
+    ("solid_fill", double_range(0.0, 10.0)),
+    ("behind_m", double_range(0.0, 100.0)),
     ("standing_m", double_range(-10.0, 10.0)),
     ("standing_bonus", int_range(0, 100)),
     ("sample_points", int_range(0, 1_000_000)),
@@ -328,6 +343,13 @@ pub struct Decision {
     pub standing: bool,
     /// Horizontal distance from the viewpoint to the cluster's centroid, metres.
     pub range_m: f64,
+    /// Its silhouette's low fill ([`Silhouette::low_fill`]; NaN: not computed, the
+    /// cluster is no candidate).
+    pub low_fill: f64,
+    /// True when it stands with a full side down to the ground (`solid_fill`).
+    pub solid: bool,
+    /// True for a candidate behind a nearer, not solid candidate (`behind_m`).
+    pub behind: bool,
     /// True for the one accepted cluster of the frame.
     pub accepted: bool,
 }
@@ -474,6 +496,9 @@ impl Classifier {
             candidate,
             standing: false,
             range_m: f64::NAN,
+            low_fill: f64::NAN,
+            solid: false,
+            behind: false,
             accepted: false,
         };
         (near, decision)
@@ -498,6 +523,7 @@ impl Classifier {
         }
         let mut decisions = Vec::with_capacity(groups.len());
         let mut clouds = Vec::with_capacity(groups.len());
+        let mut outlines = Vec::with_capacity(groups.len());
         let cap = self.params.sample_points;
         for (label, points) in groups {
             let shape = shape_features(&points);
@@ -528,21 +554,51 @@ impl Classifier {
                 candidate: false,
                 standing: false,
                 range_m: f64::NAN,
+                low_fill: f64::NAN,
+                solid: false,
+                behind: false,
                 accepted: false,
             });
             d.label = label;
             d.standing = f64::from(shape.bottom_m) < self.params.standing_m;
             d.points = points.len();
             d.range_m = horizontal_range(&points, viewpoint);
+            let outline = d.candidate.then(|| silhouette(&points, viewpoint));
+            if let Some(o) = &outline {
+                d.low_fill = f64::from(o.low_fill());
+                d.solid = d.standing
+                    && self.params.solid_fill > 0.0
+                    && d.low_fill >= self.params.solid_fill;
+            }
+            outlines.push(outline);
             decisions.push(d);
             clouds.push((points, scale, sampled));
         }
+        // A candidate behind a nearer one that is not solid: a second animal.
+        if self.params.behind_m > 0.0 {
+            let behind: Vec<bool> = (0..decisions.len())
+                .map(|i| {
+                    let Some(b) = &outlines[i] else { return false };
+                    (0..decisions.len()).any(|j| {
+                        j != i
+                            && !decisions[j].solid
+                            && outlines[j].as_ref().is_some_and(|a| {
+                                f64::from(b.near_m - a.near_m) > self.params.behind_m
+                                    && bearings_overlap(a, b)
+                            })
+                    })
+                })
+                .collect();
+            for (d, b) in decisions.iter_mut().zip(behind) {
+                d.behind = b;
+            }
+        }
         // The candidate with the most animal entries among its neighbours, a standing
-        // one's counted with the bonus; ties: the nearer (a second animal is behind the
-        // first), then the larger.
+        // one's counted with the bonus unless it is solid or behind another; ties: the
+        // nearer (a second animal is behind the first), then the larger.
         let score = |d: &Decision| {
             d.animal_votes
-                + if d.standing {
+                + if d.standing && !d.solid && !d.behind {
                     self.params.standing_bonus
                 } else {
                     0
@@ -598,6 +654,19 @@ impl Classifier {
             && length >= self.params.min_length_m
             && !upright
     }
+}
+
+/// True when the bearing intervals of two silhouettes (seen from the same camera)
+/// overlap.
+fn bearings_overlap(a: &Silhouette, b: &Silhouette) -> bool {
+    use std::f32::consts::PI;
+    let mut delta = b.centre_bearing - a.centre_bearing;
+    if delta > PI {
+        delta -= 2.0 * PI;
+    } else if delta < -PI {
+        delta += 2.0 * PI;
+    }
+    a.bearing[1].min(b.bearing[1] + delta) > a.bearing[0].max(b.bearing[0] + delta)
 }
 
 /// Horizontal (x, y) distance from `viewpoint` to the centroid of `points`.
@@ -792,6 +861,112 @@ pub fn shape_features(points: &[[f32; 3]]) -> ShapeFeatures {
     }
 }
 
+/// Height bands of a [`Silhouette`]: tenths of the cluster's top.
+pub const SILHOUETTE_BANDS: usize = 10;
+/// Width of the lateral bins a [`Silhouette`] counts, metres.
+pub const SILHOUETTE_BIN_M: f32 = 0.05;
+
+/// How a cluster's points spread over its height as the camera sees it (ground frame,
+/// z up, ground z = 0): the silhouette's width, band by band, and where it is.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Silhouette {
+    /// Per height band (band `b`: `b / 10` to `(b + 1) / 10` of the top above the
+    /// ground), the occupied lateral bins (`SILHOUETTE_BIN_M` wide, across the camera's
+    /// line of sight to the cluster).
+    pub bands: [u16; SILHOUETTE_BANDS],
+    /// Occupied lateral bins between 0.1 and 0.35 of the top: where legs are, under a
+    /// trunk.
+    pub low: u16,
+    /// Occupied lateral bins between 0.55 and 0.85 of the top: where the trunk is.
+    pub trunk: u16,
+    /// The bearing interval (radians, from the camera, relative to the bearing of the
+    /// cluster's centroid): its left and right edges.
+    pub bearing: [f32; 2],
+    /// The bearing of the centroid (radians, from the camera).
+    pub centre_bearing: f32,
+    /// The smallest horizontal distance from the camera to a point, metres.
+    pub near_m: f32,
+}
+
+impl Silhouette {
+    /// The lower side's width against the trunk's (`low / trunk`): near 1 for a full
+    /// side down to the ground (a bale, a bin, a wall), well under 1 for legs under a
+    /// trunk, 0 when the lower part is hidden.
+    pub fn low_fill(&self) -> f32 {
+        f32::from(self.low) / f32::from(self.trunk.max(1))
+    }
+}
+
+/// The [`Silhouette`] of `points` seen from `viewpoint` (both in the ground frame).
+pub fn silhouette(points: &[[f32; 3]], viewpoint: [f32; 3]) -> Silhouette {
+    use std::f64::consts::PI;
+    let mut out = Silhouette::default();
+    if points.is_empty() {
+        return out;
+    }
+    let (vx, vy) = (f64::from(viewpoint[0]), f64::from(viewpoint[1]));
+    let n = points.len() as f64;
+    let (mut cx, mut cy, mut top) = (0.0f64, 0.0f64, f32::NEG_INFINITY);
+    for p in points {
+        cx += f64::from(p[0]) - vx;
+        cy += f64::from(p[1]) - vy;
+        top = top.max(p[2]);
+    }
+    let (cx, cy) = (cx / n, cy / n);
+    let range = cx.hypot(cy).max(1e-6);
+    let centre = cy.atan2(cx);
+    // The horizontal direction across the line of sight.
+    let (ax, ay) = (-cy / range, cx / range);
+    let top = top.max(1e-3);
+    // (band; lateral bin; height range: 1 low, 2 trunk, 0 neither), deduplicated.
+    let mut keyed: Vec<(u8, i64, u8)> = Vec::with_capacity(points.len());
+    let (mut lo, mut hi, mut near) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY);
+    for p in points {
+        let (dx, dy) = (f64::from(p[0]) - vx, f64::from(p[1]) - vy);
+        let mut b = dy.atan2(dx) - centre;
+        if b > PI {
+            b -= 2.0 * PI;
+        } else if b < -PI {
+            b += 2.0 * PI;
+        }
+        lo = lo.min(b);
+        hi = hi.max(b);
+        near = near.min(dx.hypot(dy));
+        let s = (dx - cx) * ax + (dy - cy) * ay;
+        let bin = (s / f64::from(SILHOUETTE_BIN_M)).floor() as i64;
+        let f = (p[2] / top).clamp(0.0, 1.0);
+        let band = ((f * SILHOUETTE_BANDS as f32) as usize).min(SILHOUETTE_BANDS - 1) as u8;
+        let range = if (0.1..0.35).contains(&f) {
+            1
+        } else if (0.55..0.85).contains(&f) {
+            2
+        } else {
+            0
+        };
+        keyed.push((band, bin, range));
+    }
+    keyed.sort_unstable();
+    keyed.dedup();
+    for (i, &(band, bin, _)) in keyed.iter().enumerate() {
+        if i == 0 || keyed[i - 1].0 != band || keyed[i - 1].1 != bin {
+            let b = usize::from(band);
+            out.bands[b] = out.bands[b].saturating_add(1);
+        }
+    }
+    let occupied = |range: u8| -> u16 {
+        let mut bins: Vec<i64> = keyed.iter().filter(|k| k.2 == range).map(|k| k.1).collect();
+        bins.sort_unstable();
+        bins.dedup();
+        u16::try_from(bins.len()).unwrap_or(u16::MAX)
+    };
+    out.low = occupied(1);
+    out.trunk = occupied(2);
+    out.bearing = [lo as f32, hi as f32];
+    out.centre_bearing = centre as f32;
+    out.near_m = near as f32;
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -836,6 +1011,40 @@ mod tests {
         };
         let c = Classifier::new(p).expect("loads");
         assert!(c.plausible(&shape_features(&box_points(0.5, 0.2, 1.7, 0.0))));
+    }
+
+    #[test]
+    fn the_silhouette_tells_legs_under_a_trunk_from_a_full_side() {
+        // Seen from 4 m along -y: a box standing on the ground (a bale's full side) ...
+        let camera = [0.8, -4.0, 1.2];
+        let full = silhouette(&box_points(1.6, 0.6, 1.2, 0.0), camera);
+        assert!(full.low_fill() > 0.9, "{full:?}");
+        // ... and a trunk on four legs.
+        let mut animal = box_points(1.6, 0.6, 0.6, 0.6);
+        for x in [0.0f32, 0.1, 1.4, 1.5] {
+            for k in 0..30 {
+                animal.push([x, 0.0, k as f32 * 0.02]);
+            }
+        }
+        let legs = silhouette(&animal, camera);
+        assert!(legs.low_fill() < 0.5, "{legs:?}");
+        assert!(legs.trunk >= 30, "{legs:?}");
+        // Bearings: the animal spans about 22 degrees around its centre.
+        let span = legs.bearing[1] - legs.bearing[0];
+        assert!((span - 0.39).abs() < 0.05, "{span}");
+        assert!((legs.near_m - 4.0).abs() < 0.05, "{legs:?}");
+        // A box behind it overlaps its bearings; one far to the side does not.
+        let shifted = |dx: f32, dy: f32| -> Silhouette {
+            let b: Vec<[f32; 3]> = box_points(1.0, 0.5, 1.0, 0.0)
+                .iter()
+                .map(|p| [p[0] + dx, p[1] + dy, p[2]])
+                .collect();
+            silhouette(&b, camera)
+        };
+        assert!(bearings_overlap(&legs, &shifted(0.5, 2.0)));
+        assert!(!bearings_overlap(&legs, &shifted(4.0, 0.0)));
+        // Nothing in, nothing out.
+        assert_eq!(silhouette(&[], camera), Silhouette::default());
     }
 
     #[test]
