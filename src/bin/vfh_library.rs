@@ -7,7 +7,7 @@ use livestock_perception::bag::BagReader;
 use livestock_perception::camera::loft::dairy_cow_dims;
 use livestock_perception::camera::mesh_animal::MeshAnimal;
 use livestock_perception::camera::{Species, Trunk};
-use livestock_perception::classify::classifier::{sampled_signature, shape_features};
+use livestock_perception::classify::classifier::{sampled_signature, shape_features, silhouette};
 use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
 use livestock_perception::classify::{
@@ -41,7 +41,7 @@ usage:
   vfh_library confusion [--library LIB] [--scenes N] [--seed S] [--search linear|kdtree]
                         [--max-distance D] [--size-weight W] [--sample-points N]
                         [--mesh FILE|none] [--mesh-scenes M] [--min-votes N]
-                        [--standing-bonus N]
+                        [--standing-bonus N] [--solid-fill F] [--behind-m M]
   vfh_library dump -o FILE.tsv [--scenes N] [--mesh-scenes M] [--seed S] [--mesh FILE|none]
                    [--neighbours K] [--library LIB]
   vfh_library bench [--library LIB] [--queries N]
@@ -71,12 +71,17 @@ confusion runs the classifier on held-out simulated scenes (seeds from 90000 unl
           and prints the confusion table (true class x decision), the frame
           rates (animal accepted with every other cluster rejected; and species right),
           the frames whose animal is hardly visible (not segmented, or under 300
-          points) apart, each animal family, and the time per frame.
+          points) apart, each animal family, the same frames without the animal (its
+          cluster and the pieces split off it removed: what is accepted there, a
+          false alarm), the time per frame, and every failed frame with each
+          cluster's decision (votes, candidate, standing, range).
 dump      writes every cluster of such scenes as a TSV line: scene, truth (class, purity,
           species), points, range, camera height, shape features, the classifier's
           verdict, the K nearest library entries (class/species/distance/top) of the
-          ranking signature and of the exact one (K = 0, the default: none), VFH (for
-          study).
+          ranking signature and of the exact one (K = 0, the default: none), the
+          animal votes and candidacy, the silhouette (occupied 5 cm bins across the
+          line of sight per tenth of the height, those of the low and the trunk
+          range, bearing interval, nearest range), VFH (for study).
 bench     times the exact nearest-neighbour search of a library: linear scan against the
           kiddo k-d tree, on the library's own signatures as queries.
 ";
@@ -404,6 +409,18 @@ fn classifier(a: &Args) -> Result<Classifier> {
     if let Some(n) = a.flags.get("--standing-bonus") {
         params.standing_bonus = n.parse().context("--standing-bonus: not a count")?;
     }
+    for (flag, value) in [
+        ("--solid-fill", &mut params.solid_fill),
+        ("--behind-m", &mut params.behind_m),
+    ] {
+        if let Some(v) = a.flags.get(flag) {
+            let v: f64 = v.parse().with_context(|| format!("{flag}: not a number"))?;
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("{flag} {v}: must be >= 0 (0: off)");
+            }
+            *value = v;
+        }
+    }
     Ok(Classifier::new(params)?)
 }
 
@@ -422,6 +439,8 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             "--sample-points",
             "--min-votes",
             "--standing-bonus",
+            "--solid-fill",
+            "--behind-m",
         ],
         &[],
     )?;
@@ -446,6 +465,8 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     // apart.
     let (mut hard, mut hard_ok) = (0usize, 0usize);
     let mut per_family: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
+    // Frames without the animal: what the classifier made of the rest.
+    let mut without: BTreeMap<String, usize> = BTreeMap::new();
     for spec in scene_specs(scenes, mesh_scenes, mesh.as_ref()) {
         let (species, index) = (spec.species, spec.index);
         {
@@ -499,6 +520,40 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                         .or_default() += 1;
                 }
                 with_animal += usize::from(has_animal);
+                // The same frame without the animal (its cluster and the pieces split
+                // off it): any cluster accepted there is a false alarm (a second animal,
+                // then the only one, counted apart).
+                let labels = frame
+                    .clusters
+                    .field("label")
+                    .context("label field")?
+                    .to_u32_vec();
+                let keep: Vec<usize> = (0..labels.len())
+                    .filter(|&i| {
+                        let t = &frame.truth[labels[i] as usize];
+                        !(t.purity >= 0.5 && matches!(t.class, "animal" | "animal_part"))
+                    })
+                    .collect();
+                let row = if keep.is_empty() {
+                    "no cluster left".to_string()
+                } else {
+                    let rest = frame.clusters.select(&keep);
+                    match c
+                        .classify(&rest, frame.viewpoint)?
+                        .iter()
+                        .find(|d| d.accepted)
+                    {
+                        None => "nothing accepted".to_string(),
+                        Some(d) => {
+                            let t = &frame.truth[d.label as usize];
+                            format!(
+                                "accepted {}",
+                                if t.purity < 0.5 { "mixed" } else { t.class }
+                            )
+                        }
+                    }
+                };
+                *without.entry(row).or_default() += 1;
                 let animal_points = frame
                     .truth
                     .iter()
@@ -524,12 +579,19 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                         decisions
                             .iter()
                             .map(|dec| format!(
-                                "[{} {} pts: {} -> {} {:.1}{}]",
+                                "[{} {} pts: {} -> {} {:.1} votes {}{}{}{}{} fill {:.2} at {:.1} m{}]",
                                 frame.truth[dec.label as usize].class,
                                 dec.points,
                                 dec.class.as_deref().unwrap_or("none"),
                                 dec.species.as_deref().unwrap_or("-"),
                                 dec.distance,
+                                dec.animal_votes,
+                                if dec.candidate { " candidate" } else { "" },
+                                if dec.standing { " standing" } else { "" },
+                                if dec.solid { " solid" } else { "" },
+                                if dec.behind { " behind" } else { "" },
+                                dec.low_fill,
+                                dec.range_m,
                                 if dec.accepted { " ACCEPTED" } else { "" }
                             ))
                             .collect::<Vec<_>>()
@@ -592,6 +654,25 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             100.0 * *sp as f64 / (*n).max(1) as f64
         );
     }
+    let alarms: usize = without
+        .iter()
+        .filter(|(k, _)| k.starts_with("accepted") && k.as_str() != "accepted occluded_animal")
+        .map(|(_, n)| *n)
+        .sum();
+    let second = without
+        .get("accepted occluded_animal")
+        .copied()
+        .unwrap_or(0);
+    println!(
+        "the same frames without the animal (its cluster and the pieces split off it): a non-animal accepted in {alarms} ({:.1} %), the second animal in {second} ({:.1} %)",
+        pct(alarms),
+        pct(second)
+    );
+    println!("| without the animal | frames |");
+    println!("|---|---|");
+    for (k, n) in &without {
+        println!("| {k} | {n} |");
+    }
     times.sort_by(f64::total_cmp);
     if !times.is_empty() {
         println!(
@@ -600,7 +681,7 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             times[times.len() - 1]
         );
     }
-    for f in failures.iter().take(20) {
+    for f in &failures {
         println!("failed: {f}");
     }
     Ok(())
@@ -702,7 +783,7 @@ fn dump_cmd(args: &[String]) -> Result<()> {
     let seed: u64 = a.number("--seed", HELD_OUT_SEED)?;
     let mesh = mesh_of(&a)?;
     let mut text = String::from(
-        "frame\tspecies\tfamily\tindex\tlabel\tclass\tpurity\ttrue_species\tpoints\trange_m\tcamera_z\ttop_m\tbottom_m\tlength_m\twidth_m\tdiagonal_m\tsigma0\tsigma1\tsigma2\tnormal_z\taccepted\tdecided_species\tranked_neighbours\texact_neighbours\tvfh\n",
+        "frame\tspecies\tfamily\tindex\tlabel\tclass\tpurity\ttrue_species\tpoints\trange_m\tcamera_z\ttop_m\tbottom_m\tlength_m\twidth_m\tdiagonal_m\tsigma0\tsigma1\tsigma2\tnormal_z\taccepted\tdecided_species\tranked_neighbours\texact_neighbours\tanimal_votes\tcandidate\tbands\tlow\ttrunk\tbearing_lo\tbearing_hi\tcentre_bearing\tnear_m\tvfh\n",
     );
     for (f, s) in scene_specs(scenes, mesh_scenes, mesh.as_ref())
         .iter()
@@ -765,12 +846,22 @@ fn dump_cmd(args: &[String]) -> Result<()> {
             } else {
                 None
             };
+            let sil = silhouette(&points, frame.viewpoint);
             let study = format!(
-                "{}\t{}\t{}\t{}",
+                "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{:.4}\t{:.4}\t{:.4}\t{:.3}",
                 dec.is_some_and(|d| d.accepted),
                 dec.and_then(|d| d.species.clone()).unwrap_or("-".into()),
                 near_text(ranked),
-                near_text(exact)
+                near_text(exact),
+                dec.map_or(0, |d| d.animal_votes),
+                dec.is_some_and(|d| d.candidate),
+                sil.bands.map(|b| b.to_string()).join(","),
+                sil.low,
+                sil.trunk,
+                sil.bearing[0],
+                sil.bearing[1],
+                sil.centre_bearing,
+                sil.near_m
             );
             let n = points.len() as f64;
             let (cx, cy) = points.iter().fold((0.0, 0.0), |(x, y), p| {
