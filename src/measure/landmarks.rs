@@ -65,11 +65,17 @@ const FRONT_FROM: f64 = 0.3;
 
 /// How far beyond the seen points (fraction of their lateral extent) the vertex of an
 /// end's surface may lie: seen from one side, the points stop short of the end's crest
-/// on the midline, where the view grazes the surface.
-const END_REACH: f64 = 1.0;
+/// on the midline, where the view grazes the surface (the seen part of a cap is often
+/// the narrower half of it, on the camera's side).
+const END_REACH: f64 = 2.0;
 
-/// Depth of the cap of an outline's extreme, leg bases.
-const OUTLINE_CAP: f64 = 0.05;
+/// Depth of the cap of an outline's extreme, leg bases. Deep enough that the cap holds
+/// the end's curvature across it: both sides seen, the quadric bridges the middle
+/// between them (where each side view grazes the end); one side seen, it is followed
+/// past the points to its vertex. A cap a few centimetres deep holds only the strip of
+/// points next to the grazing edge, whose quadric is seldom concave inside the reach,
+/// and the end is read at its seen points, short.
+const OUTLINE_CAP: f64 = 0.1;
 
 /// The side walls' vertices must lie at least this fraction of the section's height
 /// below its top: the widest point of a trunk section is never at the top of the back,
