@@ -67,7 +67,7 @@ fn the_rig_measures_cattle_and_sheep_within_budget() {
             ("chest_depth", 0.008, 1),
             ("chest_width", 0.015, 2),
             ("rump_width", 0.008, 3),
-            ("body_length", 0.01, 1),
+            ("body_length", 0.006, 1),
             ("heart_girth", 0.01, 2),
         ],
     );
@@ -89,7 +89,7 @@ fn the_rig_measures_the_loft_trunk_family_within_budget() {
             ("chest_depth", 0.01, 3),
             ("chest_width", 0.015, 1),
             ("rump_width", 0.01, 2),
-            ("body_length", 0.03, 1),
+            ("body_length", 0.01, 1),
             ("heart_girth", 0.01, 1),
         ],
     );
@@ -107,9 +107,9 @@ fn one_side_frame_measures_heights_and_leaves_widths_nan() {
             ("chest_depth", 0.12, 9),
             ("chest_width", f64::NAN, 9),
             ("rump_width", f64::NAN, 9),
-            // 3.2 % on these animals: each end is read short from one side (see
-            // FRAME_LENGTH_MAX_ERROR); the goal, 1.5 %, is not met yet.
-            ("body_length", 0.04, 5),
+            // 0.7 % on these animals (3.2 % before the ends' deeper caps); other seeds
+            // are 2-2.6 % from one side (see FRAME_LENGTH_MAX_ERROR).
+            ("body_length", 0.015, 5),
             ("heart_girth", 0.2, 9),
         ],
     );
@@ -124,8 +124,8 @@ fn one_side_frame_measures_heights_and_leaves_widths_nan() {
 }
 
 /// Largest relative error of a body length from one side frame. The view grazes the
-/// point of shoulder and the pin bone, so each end is read a few centimetres short (the
-/// README's frame table: 3-5 % short on average, at most 8.8 % on seed 9001); a length
+/// point of shoulder and the pin bone, so each end is read a centimetre or two short (the
+/// README's frame table: 2-2.6 % on average, at most 8.7 % on seed 9001); a length
 /// beyond this bound (the point of shoulder found on the neck was 17-34 % long) must be
 /// NaN instead.
 const FRAME_LENGTH_MAX_ERROR: f64 = 0.1;
