@@ -9,8 +9,8 @@
 //! variation `l0 / (l0 + l1 + l2)` is the curvature. A point with fewer than three
 //! neighbours (or a non-finite point) gets NaN normal and curvature, as in PCL.
 //!
-//! Sums are taken in f64 around the neighbourhood's first point, so clouds far from the
-//! origin keep their precision.
+//! Sums are taken in f64 around the query point (in [`fit_plane`]: the first point of the
+//! set), so clouds far from the origin keep their precision.
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
@@ -153,6 +153,10 @@ pub fn estimate_normals(
 }
 
 /// Normals of every point with a kd-tree already built over `points`.
+///
+/// The neighbourhood's moments are accumulated as the tree visits it (no index list),
+/// around the query point itself, and the covariance is solved in closed form
+/// ([`smallest_eigenpair`]); the result is [`fit_plane`]'s to rounding.
 pub fn estimate_normals_with_tree(
     points: &[[f32; 3]],
     tree: &PointTree,
@@ -160,29 +164,153 @@ pub fn estimate_normals_with_tree(
     viewpoint: [f32; 3],
 ) -> Result<Vec<PointNormal>, NormalError> {
     check(params, viewpoint)?;
-    let mut neighbours = Vec::new();
+    let radius = params.radius as f32;
     Ok(points
         .iter()
         .map(|p| {
-            neighbours.clear();
+            let mut moments = Moments::new(p);
             if params.k > 0 {
-                neighbours.extend(tree.nearest_k(p, params.k).into_iter().map(|(i, _)| i));
+                for (i, _) in tree.nearest_k(p, params.k) {
+                    moments.add(&points[i]);
+                }
             } else {
-                neighbours.extend(
-                    tree.within_radius(p, params.radius as f32)
-                        .into_iter()
-                        .map(|(i, _)| i),
-                );
+                tree.visit_within_radius(p, radius, |i, _| moments.add(&points[i]));
             }
-            match fit_plane(points, &neighbours) {
-                Some(plane) => PointNormal {
-                    normal: flip_towards_viewpoint(*p, plane.normal.map(|c| c as f32), viewpoint),
-                    curvature: plane.curvature as f32,
-                },
+            match moments.covariance() {
+                Some(c) => {
+                    let (eigenvalues, normal) = smallest_eigenpair(&c);
+                    let total: f64 = eigenvalues.iter().sum();
+                    let curvature = if total > 0.0 {
+                        eigenvalues[0] / total
+                    } else {
+                        0.0
+                    };
+                    PointNormal {
+                        normal: flip_towards_viewpoint(*p, normal.map(|c| c as f32), viewpoint),
+                        curvature: curvature as f32,
+                    }
+                }
                 None => PointNormal::NAN,
             }
         })
         .collect())
+}
+
+/// First and second moments of a neighbourhood, in f64 about an origin.
+struct Moments {
+    origin: [f64; 3],
+    n: usize,
+    sum: [f64; 3],
+    /// xx, xy, xz, yy, yz, zz of the offsets from the origin.
+    outer: [f64; 6],
+}
+
+impl Moments {
+    fn new(origin: &[f32; 3]) -> Self {
+        Moments {
+            origin: origin.map(f64::from),
+            n: 0,
+            sum: [0.0; 3],
+            outer: [0.0; 6],
+        }
+    }
+
+    fn add(&mut self, p: &[f32; 3]) {
+        let d = [0, 1, 2].map(|a| f64::from(p[a]) - self.origin[a]);
+        for a in 0..3 {
+            self.sum[a] += d[a];
+        }
+        self.outer[0] += d[0] * d[0];
+        self.outer[1] += d[0] * d[1];
+        self.outer[2] += d[0] * d[2];
+        self.outer[3] += d[1] * d[1];
+        self.outer[4] += d[1] * d[2];
+        self.outer[5] += d[2] * d[2];
+        self.n += 1;
+    }
+
+    /// The covariance (divided by the count) as xx, xy, xz, yy, yz, zz; `None` under
+    /// three points.
+    fn covariance(&self) -> Option<[f64; 6]> {
+        if self.n < 3 {
+            return None;
+        }
+        let count = self.n as f64;
+        let m = self.sum.map(|s| s / count);
+        let o = self.outer.map(|v| v / count);
+        Some([
+            o[0] - m[0] * m[0],
+            o[1] - m[0] * m[1],
+            o[2] - m[0] * m[2],
+            o[3] - m[1] * m[1],
+            o[4] - m[1] * m[2],
+            o[5] - m[2] * m[2],
+        ])
+    }
+}
+
+/// The eigenvalues (ascending, negative ones clamped to 0) of a symmetric 3 x 3 matrix
+/// given as xx, xy, xz, yy, yz, zz, and the unit eigenvector of the smallest (sign
+/// arbitrary).
+///
+/// Closed form: the eigenvalues from the characteristic cubic by the trigonometric
+/// method on the matrix scaled to unit size, the eigenvector as the longest cross
+/// product of two rows of `A - l0 I`. When the two smallest eigenvalues are within a
+/// millionth of the largest of each other (a line or a point: the normal is barely
+/// defined) nalgebra's iterative solver decides, as [`fit_plane`] does.
+pub fn smallest_eigenpair(c: &[f64; 6]) -> ([f64; 3], [f64; 3]) {
+    let scale = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if scale > 0.0 && scale.is_finite() {
+        let a = c.map(|v| v / scale);
+        let [xx, xy, xz, yy, yz, zz] = a;
+        let q = (xx + yy + zz) / 3.0;
+        let off = xy * xy + xz * xz + yz * yz;
+        let p2 = (xx - q).powi(2) + (yy - q).powi(2) + (zz - q).powi(2) + 2.0 * off;
+        let p = (p2 / 6.0).sqrt();
+        if p > 0.0 {
+            let (bxx, byy, bzz) = ((xx - q) / p, (yy - q) / p, (zz - q) / p);
+            let (bxy, bxz, byz) = (xy / p, xz / p, yz / p);
+            let det = bxx * (byy * bzz - byz * byz) - bxy * (bxy * bzz - byz * bxz)
+                + bxz * (bxy * byz - byy * bxz);
+            let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+            let high = q + 2.0 * p * phi.cos();
+            let low = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+            let mid = 3.0 * q - high - low;
+            if mid - low > 1e-6 * high.abs().max(1e-300) {
+                let rows = [[xx - low, xy, xz], [xy, yy - low, yz], [xz, yz, zz - low]];
+                let cross = |u: &[f64; 3], v: &[f64; 3]| {
+                    [
+                        u[1] * v[2] - u[2] * v[1],
+                        u[2] * v[0] - u[0] * v[2],
+                        u[0] * v[1] - u[1] * v[0],
+                    ]
+                };
+                let norm2 = |v: &[f64; 3]| v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                let best = [
+                    cross(&rows[0], &rows[1]),
+                    cross(&rows[0], &rows[2]),
+                    cross(&rows[1], &rows[2]),
+                ]
+                .into_iter()
+                .max_by(|u, v| norm2(u).total_cmp(&norm2(v)))
+                .unwrap_or([0.0; 3]);
+                let len = norm2(&best).sqrt();
+                if len > 0.0 && len.is_finite() {
+                    let values = [low, mid, high].map(|v| (v * scale).max(0.0));
+                    return (values, best.map(|v| v / len));
+                }
+            }
+        }
+    }
+    let m = Matrix3::new(c[0], c[1], c[2], c[1], c[3], c[4], c[2], c[4], c[5]);
+    let eigen = SymmetricEigen::new(m);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+    let v = eigen.eigenvectors.column(order[0]);
+    (
+        order.map(|i| eigen.eigenvalues[i].max(0.0)),
+        [v[0], v[1], v[2]],
+    )
 }
 
 fn check(params: &NormalParams, viewpoint: [f32; 3]) -> Result<(), NormalError> {
@@ -330,6 +458,95 @@ mod tests {
             "duplicate fields refused"
         );
         assert!(normals_from_fields(&Cloud::new(vec![[0.0; 3]])).is_none());
+    }
+
+    #[test]
+    fn the_closed_form_eigenpair_agrees_with_the_iterative_one() {
+        // Pseudo-random symmetric matrices, from isotropic to nearly planar and linear.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..2000 {
+            let flat = [0.2, 1e-2, 1e-4, 1e-6, 1e-8][case % 5];
+            let axes: [f64; 3] = [1.0, 0.3 + next().abs(), flat];
+            // A random rotation from a random unit quaternion.
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                next(),
+                next(),
+                next(),
+                next(),
+            ));
+            let r = q.to_rotation_matrix();
+            let d = Matrix3::from_diagonal(&Vector3::new(axes[0], axes[1], axes[2]));
+            let m = r.matrix() * d * r.matrix().transpose() * 1e-3;
+            let c = [
+                m[(0, 0)],
+                m[(0, 1)],
+                m[(0, 2)],
+                m[(1, 1)],
+                m[(1, 2)],
+                m[(2, 2)],
+            ];
+            let (values, normal) = smallest_eigenpair(&c);
+            let eigen = SymmetricEigen::new(m);
+            let mut expected: Vec<f64> = eigen.eigenvalues.iter().map(|v| v.max(0.0)).collect();
+            expected.sort_by(f64::total_cmp);
+            for k in 0..3 {
+                assert!(
+                    (values[k] - expected[k]).abs() < 1e-14,
+                    "{case}: {values:?} {expected:?}"
+                );
+            }
+            let truth = r.matrix().column(2);
+            let dot = (0..3).map(|a| normal[a] * truth[a]).sum::<f64>().abs();
+            assert!(1.0 - dot < 1e-12, "{case}: {normal:?} against {truth:?}");
+        }
+        // Degenerate: zero, isotropic and non-finite matrices give finite or NaN answers
+        // without panicking.
+        let (v, n) = smallest_eigenpair(&[0.0; 6]);
+        assert_eq!(v, [0.0; 3]);
+        assert!(n.iter().all(|c| c.is_finite()));
+        let (v, _) = smallest_eigenpair(&[2.0, 0.0, 0.0, 2.0, 0.0, 2.0]);
+        assert!(v.iter().all(|x| (x - 2.0).abs() < 1e-12));
+        let _ = smallest_eigenpair(&[f64::NAN; 6]);
+    }
+
+    #[test]
+    fn normals_agree_with_fit_plane_on_each_neighbourhood() {
+        let points = sphere(400, 0.4);
+        let tree = PointTree::new(&points);
+        for params in [
+            NormalParams { k: 0, radius: 0.12 },
+            NormalParams { k: 12, radius: 0.0 },
+        ] {
+            let normals = estimate_normals(&points, &params, [0.0; 3]).unwrap();
+            for (p, n) in points.iter().zip(&normals) {
+                let near: Vec<usize> = if params.k > 0 {
+                    tree.nearest_k(p, params.k)
+                        .into_iter()
+                        .map(|(i, _)| i)
+                        .collect()
+                } else {
+                    tree.within_radius(p, params.radius as f32)
+                        .into_iter()
+                        .map(|(i, _)| i)
+                        .collect()
+                };
+                let plane = fit_plane(&points, &near).unwrap();
+                let expected = flip_towards_viewpoint(*p, plane.normal.map(|c| c as f32), [0.0; 3]);
+                for a in 0..3 {
+                    assert!(
+                        (n.normal[a] - expected[a]).abs() < 1e-6,
+                        "{n:?} {expected:?}"
+                    );
+                }
+                assert!((n.curvature - plane.curvature as f32).abs() < 1e-6);
+            }
+        }
     }
 
     #[test]

@@ -105,6 +105,33 @@ impl PointTree {
             .collect()
     }
 
+    /// Calls `visit(index, squared distance)` for every point closer than `radius` to
+    /// `query` (strictly, as [`PointTree::within_radius`]), in no particular order and
+    /// without collecting them: for callers that only accumulate over a neighbourhood.
+    pub fn visit_within_radius(
+        &self,
+        query: &[f32; 3],
+        radius: f32,
+        mut visit: impl FnMut(usize, f32),
+    ) {
+        let Some(tree) = self.tree.as_ref() else {
+            return;
+        };
+        if !query.iter().all(|c| c.is_finite()) || radius.is_nan() || radius < 0.0 {
+            return;
+        }
+        let radius_sq = radius * radius;
+        tree.query(query)
+            .within::<SquaredEuclidean<f32>>(radius_sq)
+            .unsorted()
+            .exclusive_boundaries()
+            .visit(|found| {
+                if found.distance < radius_sq {
+                    visit(self.original(found.item), found.distance);
+                }
+            });
+    }
+
     /// Every point closer than `radius` to `query` (strictly: a point at exactly `radius`
     /// is left out, as PCL's FLANN `radiusSearch` leaves it), nearest first, as (index,
     /// squared distance).
