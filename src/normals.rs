@@ -217,8 +217,8 @@ impl Moments {
 
     fn add(&mut self, p: &[f32; 3]) {
         let d = [0, 1, 2].map(|a| f64::from(p[a]) - self.origin[a]);
-        for a in 0..3 {
-            self.sum[a] += d[a];
+        for (sum, d) in self.sum.iter_mut().zip(d) {
+            *sum += d;
         }
         self.outer[0] += d[0] * d[0];
         self.outer[1] += d[0] * d[1];
@@ -523,7 +523,7 @@ mod tests {
             NormalParams { k: 0, radius: 0.12 },
             NormalParams { k: 12, radius: 0.0 },
         ] {
-            let normals = estimate_normals(&points, &params, [0.0; 3]).unwrap();
+            let normals = estimate_normals(&points, &params, [0.0; 3]).expect("normals");
             for (p, n) in points.iter().zip(&normals) {
                 let near: Vec<usize> = if params.k > 0 {
                     tree.nearest_k(p, params.k)
@@ -536,7 +536,7 @@ mod tests {
                         .map(|(i, _)| i)
                         .collect()
                 };
-                let plane = fit_plane(&points, &near).unwrap();
+                let plane = fit_plane(&points, &near).expect("a plane");
                 let expected = flip_towards_viewpoint(*p, plane.normal.map(|c| c as f32), [0.0; 3]);
                 for a in 0..3 {
                     assert!(
