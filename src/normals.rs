@@ -12,7 +12,7 @@
 //! Sums are taken in f64 around the query point (in [`fit_plane`]: the first point of the
 //! set), so clouds far from the origin keep their precision.
 
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, SymmetricEigen};
 
 use crate::cloud::{Cloud, CloudError, Field};
 use crate::spatial::PointTree;
@@ -84,51 +84,50 @@ pub struct LocalPlane {
 /// Fits the plane of `points[indices]` by PCA. `None` for fewer than three finite
 /// points.
 pub fn fit_plane(points: &[[f32; 3]], indices: &[usize]) -> Option<LocalPlane> {
-    let mut origin = None;
-    let mut n = 0usize;
-    let mut sum = Vector3::<f64>::zeros();
-    let mut outer = Matrix3::<f64>::zeros();
+    let mut moments: Option<Moments> = None;
     for &i in indices {
         let p = points.get(i)?;
-        if !p.iter().all(|c| c.is_finite()) {
-            continue;
+        if p.iter().all(|c| c.is_finite()) {
+            moments.get_or_insert_with(|| Moments::new(p)).add(p);
         }
-        let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        let o = *origin.get_or_insert(p);
-        let d = p - o;
-        sum += d;
-        outer += d * d.transpose();
-        n += 1;
     }
-    let origin = origin?;
-    if n < 3 {
-        return None;
-    }
-    let count = n as f64;
-    let mean = sum / count;
-    let covariance = outer / count - mean * mean.transpose();
-    let eigen = SymmetricEigen::new(covariance);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
-    let eigenvalues = order.map(|i| eigen.eigenvalues[i].max(0.0));
-    let eigenvectors = order.map(|i| {
-        let v = eigen.eigenvectors.column(i);
-        [v[0], v[1], v[2]]
-    });
-    let total: f64 = eigenvalues.iter().sum();
-    let curvature = if total > 0.0 {
-        eigenvalues[0] / total
-    } else {
-        0.0
-    };
-    let centroid = origin + mean;
+    let moments = moments?;
+    let (eigenvalues, eigenvectors) = sorted_eigen(&moments.covariance()?);
+    let mean = moments.mean();
     Some(LocalPlane {
-        centroid: [centroid.x, centroid.y, centroid.z],
+        centroid: [0, 1, 2].map(|a| moments.origin[a] + mean[a]),
         normal: eigenvectors[0],
-        curvature,
+        curvature: surface_variation(&eigenvalues),
         eigenvalues,
         eigenvectors,
     })
+}
+
+/// `l0 / (l0 + l1 + l2)` of ascending eigenvalues; 0 when they are all 0.
+fn surface_variation(eigenvalues: &[f64; 3]) -> f64 {
+    let total: f64 = eigenvalues.iter().sum();
+    if total > 0.0 {
+        eigenvalues[0] / total
+    } else {
+        0.0
+    }
+}
+
+/// nalgebra's iterative eigen-decomposition of a symmetric matrix given as xx, xy, xz,
+/// yy, yz, zz: the eigenvalues ascending (negative ones clamped to 0) and
+/// `eigenvectors[i]` the unit eigenvector of `eigenvalues[i]`.
+fn sorted_eigen(c: &[f64; 6]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let m = Matrix3::new(c[0], c[1], c[2], c[1], c[3], c[4], c[2], c[4], c[5]);
+    let eigen = SymmetricEigen::new(m);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+    (
+        order.map(|i| eigen.eigenvalues[i].max(0.0)),
+        order.map(|i| {
+            let v = eigen.eigenvectors.column(i);
+            [v[0], v[1], v[2]]
+        }),
+    )
 }
 
 /// `normal`, or its negation, whichever points from `point` towards `viewpoint`.
@@ -179,15 +178,9 @@ pub fn estimate_normals_with_tree(
             match moments.covariance() {
                 Some(c) => {
                     let (eigenvalues, normal) = smallest_eigenpair(&c);
-                    let total: f64 = eigenvalues.iter().sum();
-                    let curvature = if total > 0.0 {
-                        eigenvalues[0] / total
-                    } else {
-                        0.0
-                    };
                     PointNormal {
                         normal: flip_towards_viewpoint(*p, normal.map(|c| c as f32), viewpoint),
-                        curvature: curvature as f32,
+                        curvature: surface_variation(&eigenvalues) as f32,
                     }
                 }
                 None => PointNormal::NAN,
@@ -229,15 +222,19 @@ impl Moments {
         self.n += 1;
     }
 
+    /// The mean offset from the origin.
+    fn mean(&self) -> [f64; 3] {
+        self.sum.map(|s| s / self.n as f64)
+    }
+
     /// The covariance (divided by the count) as xx, xy, xz, yy, yz, zz; `None` under
     /// three points.
     fn covariance(&self) -> Option<[f64; 6]> {
         if self.n < 3 {
             return None;
         }
-        let count = self.n as f64;
-        let m = self.sum.map(|s| s / count);
-        let o = self.outer.map(|v| v / count);
+        let m = self.mean();
+        let o = self.outer.map(|v| v / self.n as f64);
         Some([
             o[0] - m[0] * m[0],
             o[1] - m[0] * m[1],
@@ -302,15 +299,8 @@ pub fn smallest_eigenpair(c: &[f64; 6]) -> ([f64; 3], [f64; 3]) {
             }
         }
     }
-    let m = Matrix3::new(c[0], c[1], c[2], c[1], c[3], c[4], c[2], c[4], c[5]);
-    let eigen = SymmetricEigen::new(m);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
-    let v = eigen.eigenvectors.column(order[0]);
-    (
-        order.map(|i| eigen.eigenvalues[i].max(0.0)),
-        [v[0], v[1], v[2]],
-    )
+    let (values, vectors) = sorted_eigen(c);
+    (values, vectors[0])
 }
 
 fn check(params: &NormalParams, viewpoint: [f32; 3]) -> Result<(), NormalError> {
@@ -481,7 +471,7 @@ mod tests {
                 next(),
             ));
             let r = q.to_rotation_matrix();
-            let d = Matrix3::from_diagonal(&Vector3::new(axes[0], axes[1], axes[2]));
+            let d = Matrix3::from_diagonal(&nalgebra::Vector3::new(axes[0], axes[1], axes[2]));
             let m = r.matrix() * d * r.matrix().transpose() * 1e-3;
             let c = [
                 m[(0, 0)],
