@@ -378,6 +378,45 @@ fn mesh_box_and_sphere_animals_measure_exactly() {
     assert!((t.body_length - 2.0 * r).abs() < 1e-6, "{}", t.body_length);
 }
 
+/// A landmark the animal's own neck covers is no truth: the box trunk's front at the
+/// shoulder height lies inside a ball of a neck, and the truth says so (as the first
+/// dairy cow mesh, whose neck covered its chest's front, should have been told).
+#[test]
+fn a_landmark_inside_another_part_is_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let cube = mesh::parse_obj(CUBE_OBJ.as_bytes()).expect("box");
+    let ball = |r: f64| mesh::uv_sphere(Vec3::new(1.0, 0.0, 1.0), r, 16, 32);
+    let with_neck = |r: f64| {
+        let neck = ball(r);
+        let n = cube.vertices.len() as u32;
+        let mut file = cube.clone();
+        file.vertices.extend(neck.vertices().iter().copied());
+        file.triangles
+            .extend(neck.triangles().iter().map(|t| t.map(|i| i + n)));
+        file.parts.resize(file.triangles.len(), 1);
+        file.part_names.push("neck".into());
+        file
+    };
+    let sidecar = BOX_SIDECAR.replace("  trunk: all\n", "  trunk: [body]\n  neck: [neck]\n");
+    let truth_of = |r: f64| {
+        let obj = dir.path().join("necked.obj");
+        std::fs::write(&obj, mesh::write_obj(&with_neck(r))).expect("write");
+        std::fs::write(dir.path().join("necked.animal.yaml"), &sidecar).expect("write");
+        let animal = MeshAnimal::load(&obj).expect("loads");
+        let mut scene = Scene::new();
+        let body = add_mesh_animal(&mut scene, Species::Cattle, &animal, &Placement::default());
+        measure(&scene, &body)
+    };
+    let e = truth_of(0.2).expect_err("covered").to_string();
+    assert!(
+        e.contains("point of shoulder") && e.contains("inside the animal's neck"),
+        "{e}"
+    );
+    // A neck that only touches the front (its surface within the tolerance) is fine.
+    let t = truth_of(0.004).expect("measures");
+    assert!((t.body_length - 2.0).abs() < 1e-9, "{}", t.body_length);
+}
+
 #[test]
 fn the_committed_dairy_cow_is_reproducible_and_measures() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/animals");

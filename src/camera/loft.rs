@@ -524,7 +524,10 @@ pub fn dairy_cow() -> Result<(super::mesh::MeshFile, String), MeshError> {
         }
         add(name, &c, &rad, 16);
     }
-    // Neck from inside the shoulders forward and down, then the head, nose-down.
+    // The neck leaves the forequarter high, in front of the withers and below their
+    // height, runs forward over the front of the chest and bends down ahead of it to
+    // the head, nose-down: the chest's front at the shoulder height (the point of
+    // shoulder) stays on the visible surface, below the neck, as on a grazing cow.
     let yaw = 12f64.to_radians();
     let turn = |p: Vec3, base: Vec3| {
         let q = p - base;
@@ -534,19 +537,26 @@ pub fn dairy_cow() -> Result<(super::mesh::MeshFile, String), MeshError> {
             q.z,
         )
     };
-    let neck_base = Vec3::new(0.34 * l, 0.0, d.withers_height - 0.35 * d.body_depth);
-    let neck_end = Vec3::new(0.62 * l, 0.0, d.withers_height - 0.55 * d.body_depth);
-    let neck_c: Vec<Vec3> = (0..10)
+    let neck_r0 = 0.9 * d.neck_radius;
+    let neck_base = Vec3::new(0.34 * l, 0.0, d.withers_height - 0.06 - neck_r0);
+    let neck_bend = Vec3::new(0.58 * l, 0.0, neck_base.z - 0.03);
+    let neck_end = Vec3::new(0.66 * l, 0.0, d.withers_height - 0.575 * d.body_depth);
+    let rings = 16;
+    let neck_c: Vec<Vec3> = (0..rings)
         .map(|i| {
-            let s = i as f64 / 9.0;
-            turn(neck_base + (neck_end - neck_base) * s, neck_base)
+            let s = i as f64 / (rings - 1) as f64;
+            // A quadratic Bezier curve through the three points' polygon.
+            let p = neck_base * ((1.0 - s) * (1.0 - s))
+                + neck_bend * (2.0 * (1.0 - s) * s)
+                + neck_end * (s * s);
+            turn(p, neck_base)
         })
         .collect();
-    let neck_r: Vec<(f64, f64)> = (0..10)
+    let neck_r: Vec<(f64, f64)> = (0..rings)
         .map(|i| {
-            let s = i as f64 / 9.0;
+            let s = i as f64 / (rings - 1) as f64;
             let k = 1.0 - 0.3 * s;
-            (d.neck_radius * k * 0.9, d.neck_radius * k * 1.35)
+            (neck_r0 * k, neck_r0 * k)
         })
         .collect();
     add("neck", &neck_c, &neck_r, 24);

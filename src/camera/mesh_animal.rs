@@ -35,6 +35,10 @@
 //! [`super::mesh`]. The trunk should be a closed surface on its own (the parts may
 //! overlap, as the generated animal's primitives do): the truth casts rays at the trunk
 //! alone, and a ray through an opening where a leg was cut off would reach the far wall.
+//! Each landmark the truth finds on the trunk must also be on the animal's outer
+//! surface: one lying more than [`super::truth::HIDDEN_DEPTH`] inside the head, neck
+//! or a leg (a neck that covers the chest's front at `shoulder_z`, say) is refused
+//! with an error naming it, as no tape or camera could reach it there.
 
 use super::barn::{Placement, Species};
 use super::mesh::{MeshError, MeshFile, TriMesh};

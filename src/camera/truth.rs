@@ -20,6 +20,9 @@
 //! - body length: from the point of shoulder (the trunk's front surface at the shoulder
 //!   height) to the pin bone (its rear surface at the pin height), straight.
 //!
+//! Every landmark point must be on the animal's outer surface, not buried in its head,
+//! neck or legs ([`HIDDEN_DEPTH`]); otherwise [`measure`] refuses with an error naming it.
+//!
 //! The polygon of `n` points inscribed in a smooth section underestimates its perimeter by
 //! a relative `O(1/n^2)` (`pi^2 / (6 n^2)` for a circle: 1e-7 at 4096 rays).
 
@@ -274,6 +277,37 @@ pub fn trunk_scene(scene: &Scene, body: &Body) -> Scene {
     trunk
 }
 
+/// How deep inside another part of the animal a trunk landmark may lie and still count
+/// as on the surface (metres): where the neck or a leg joins, the two surfaces meet.
+pub const HIDDEN_DEPTH: f64 = 0.005;
+
+/// `Ok` when the trunk landmark `p` is on the animal's outer surface: not inside its
+/// neck, head or legs by more than [`HIDDEN_DEPTH`]. A landmark buried in another part
+/// (a mesh animal whose neck covers the front of the chest at the shoulder height, say)
+/// is not where a tape or a camera could reach it, so its truth would be wrong.
+fn exposed(scene: &Scene, body: &Body, p: &Vec3, what: &str) -> Result<(), TruthError> {
+    for &i in &body.parts {
+        let Some(o) = scene.objects().get(i) else {
+            continue;
+        };
+        if o.label == Label::Torso {
+            continue;
+        }
+        let d = o.shape.distance(p);
+        if d < -HIDDEN_DEPTH {
+            let b = body.frame.to_body(p);
+            return Err(TruthError(format!(
+                "the {what} (body frame x {:.3}, z {:.3} m) lies {:.3} m inside the animal's {}: the trunk's surface there is covered, so the landmark is not on the animal's surface (move the landmark or the part)",
+                b.x,
+                b.z,
+                -d,
+                format!("{:?}", o.label).to_lowercase()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Bounding box of a scene's bounded shapes (boxes included).
 fn bounds(scene: &Scene) -> Option<(Vec3, Vec3)> {
     let mut out: Option<(Vec3, Vec3)> = None;
@@ -362,6 +396,15 @@ pub fn measure(scene: &Scene, body: &Body) -> Result<Truth, TruthError> {
     };
     let shoulder_point = along(lm.shoulder_z, true)?;
     let pin_bone = along(lm.pin_z, false)?;
+    for (p, what) in [
+        (&withers, "withers"),
+        (&hip, "hips"),
+        (&back, "back"),
+        (&shoulder_point, "point of shoulder"),
+        (&pin_bone, "pin bone"),
+    ] {
+        exposed(scene, body, p, what)?;
+    }
 
     Ok(Truth {
         species: body.species,
