@@ -34,8 +34,8 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | `min_votes` | 3 | animal entries among the `k` (within `max_distance`) that make a cluster a candidate |
 /// | `standing_m` | 0.15 | a cluster whose lowest point is below this height (m) stands on the ground |
 /// | `standing_bonus` | 3 | votes added to a standing candidate's when the candidates are ranked |
-/// | `solid_fill` | 0 (off) | a standing cluster whose silhouette is at least this wide low down (0.1-0.35 of its top) as at its trunk (0.55-0.85: [`Silhouette::low_fill`]) has a full side down to the ground, no legs under a trunk, and gets no standing bonus (a bale, a bin; standing animals measure 0.1-0.4, bales and bins mostly over 0.9); 0: off |
-/// | `behind_m` | 0 (off) | a candidate whose bearings overlap a nearer, not solid candidate's and whose nearest point is more than this much farther away is behind it (a second animal) and gets no standing bonus; 0: off |
+/// | `solid_fill` | 0.9 | a standing cluster whose silhouette is at least this wide low down (0.1-0.35 of its top) as at its trunk (0.55-0.85: [`Silhouette::low_fill`]) has a full side down to the ground, no legs under a trunk, and gets no standing bonus (a bale, a bin; standing animals measure 0.1-0.4, bales and bins mostly over 0.9); 0: off |
+/// | `behind_m` | 0.3 | a candidate whose bearings overlap a nearer, not solid candidate's and whose nearest point is more than this much farther away is behind it (a second animal) and gets no standing bonus; 0: off |
 /// | `min_points` | 30 | a smaller cluster is rejected without a signature |
 /// | `max_top_m` | 2.5 | a cluster reaching higher is rejected without a signature (walls) |
 /// | `max_length_m` | 4.0 | a cluster whose horizontal extent (bounding-box diagonal) is longer is rejected without a signature |
@@ -114,8 +114,8 @@ impl Default for ClassifierParams {
             min_votes: 3,
             standing_m: 0.15,
             standing_bonus: 3,
-            solid_fill: 0.0,
-            behind_m: 0.0,
+            solid_fill: 0.9,
+            behind_m: 0.3,
             min_points: 30,
             max_top_m: 2.5,
             max_length_m: 4.0,
