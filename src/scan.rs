@@ -27,7 +27,9 @@
 //!    that more than 5% of its points touch the animal (within the cluster tolerance) is
 //!    part of the animal (a flat flank or back), not a floor. When no candidate carries
 //!    the animal, the ground is the plane the animal stands on, found from its own
-//!    points by [`crate::stance`]: separate small contact patches (hooves) whose hull
+//!    points (the largest thick cluster and every cluster of at least
+//!    `cluster.min_size` points within `hooves.join_tolerance` of it: the pieces of legs
+//!    that occlusion split off) by [`crate::stance`]: separate small contact patches (hooves) whose hull
 //!    the centroid stands over, legs rising from them, the plane refitted through the
 //!    soles. The measurement's confidence is multiplied by `hooves.confidence`; a stance
 //!    on which the measurer finds no legs is refused with the `--up`/`--ground` error.
@@ -36,7 +38,7 @@
 //!    ([`crate::stance::on_soles`]) and turned by the animal's mirror plane and its
 //!    front and hind soles ([`crate::stance::by_symmetry`]). When no stance is found, the
 //!    contacts are looked for again in a slab twice as deep, in cells half as large (thin
-//!    legs whose feet the filters thinned unequally). Not exact yet: the tilt is 0.15 to
+//!    legs whose feet the filters thinned unequally). Not exact yet: the tilt is 0.06 to
 //!    0.94 degrees off, so heights are up to 2.5 percentage points off the floor
 //!    measurement (goal 0.5; `floorless_table` in `tests/scan.rs`).
 //! 3. **Given.** `--ground a,b,c,d` is the ground plane in the world frame (its normal is
@@ -363,6 +365,7 @@ impl GroundSource {
 /// | `hoof_slab` | 0.25 | leg search: the lowest fraction of the animal's extent |
 /// | `min_legs` | 3 | fewer legs: no hooves ground |
 /// | `hooves_confidence` | 0.8 | confidence factor of a hooves ground |
+/// | `hooves_join_m` | 0.12 | no floor: the animal's pieces within this distance of each other (a leg's lower part that occlusion split off) join it before the stance is looked for (`hooves.join_tolerance`) |
 /// | `measure` | [`MeasureParams::default`] | the measurer (`measure.*`, `weight.*`) |
 /// | `pick` | classifier | `animal.pick`: with several thick clusters on the ground, the animal is the one the VFH classifier accepts (`classifier`; the largest when it accepts none) or the largest (`largest`) |
 /// | `viewpoint` | `None` (the world origin) | the sensor's position in the world frame, for the classifier's signatures ([`scan_files`]: the mean of the files' pose origins) |
@@ -380,6 +383,7 @@ pub struct ScanParams {
     pub hoof_slab: f64,
     pub min_legs: usize,
     pub hooves_confidence: f64,
+    pub hooves_join_m: f64,
     pub measure: MeasureParams,
     pub pick: Pick,
     pub viewpoint: Option<[f64; 3]>,
@@ -410,6 +414,7 @@ impl Default for ScanParams {
             hoof_slab: 0.25,
             min_legs: 3,
             hooves_confidence: 0.8,
+            hooves_join_m: 0.12,
             measure: MeasureParams::default(),
             pick: Pick::Classifier,
             viewpoint: None,
@@ -496,6 +501,7 @@ impl ScanParams {
             hoof_slab: fraction("hooves.slab")?,
             min_legs,
             hooves_confidence: fraction("hooves.confidence")?,
+            hooves_join_m: positive("hooves.join_tolerance")?,
             measure: MeasureParams::from_params(p)?,
             pick: p.string("animal.pick")?.parse::<Pick>().map_err(|e| {
                 invalid(
@@ -606,6 +612,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "hooves.confidence",
             d.hooves_confidence,
             "the confidence of a measurement on a hooves ground is multiplied by this, in (0, 1]",
+        ),
+        dbl(
+            "hooves.join_tolerance",
+            d.hooves_join_m,
+            "no floor in the cloud: the animal's pieces within this distance (m) of each other join it before its stance is looked for (a leg's lower part that occlusion split off), > 0",
         ),
     ];
     specs.extend(measure::param_specs());
@@ -1061,7 +1072,10 @@ pub fn find_ground(
             ));
             found = Some((GroundSource::Given, plane, animal, legs));
         } else {
-            // No floor and no hint: the plane the animal stands on (crate::stance).
+            // No floor and no hint: the plane the animal stands on (crate::stance). The
+            // stance needs every hoof, and occlusion (the far legs behind the near ones)
+            // splits a leg's lower part off the body: the pieces near it join it.
+            let animal = with_pieces(&pts, &all, animal, params)?;
             let animal_pts: Vec<[f32; 3]> = animal.iter().map(|&i| pts[i]).collect();
             // Thin legs (a lamb's) lose unequal parts of their feet to the filters: when
             // no stance is found, the contacts are looked for in a slab twice as deep,
@@ -1282,6 +1296,38 @@ fn largest_animal(
                 params.cluster.min_size, params.min_thickness
             ))
         })
+}
+
+/// `animal` (indices into `pts`) with every other cluster of `idx` (at least
+/// `cluster.min_size` points, so not stray pixels) that comes within
+/// `hooves.join_tolerance` of it: the pieces occlusion split off it, such as a leg's
+/// lower part seen below a gap.
+fn with_pieces(
+    pts: &[[f32; 3]],
+    idx: &[usize],
+    animal: Vec<usize>,
+    params: &ScanParams,
+) -> Result<Vec<usize>, ScanError> {
+    let sub: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
+    let clusters = euclidean_clusters(&sub, &params.cluster)?;
+    let body: Vec<[f32; 3]> = animal.iter().map(|&i| pts[i]).collect();
+    let tree = PointTree::new(&body);
+    let reach = (params.hooves_join_m * params.hooves_join_m) as f32;
+    let mut out = animal;
+    let first = out.first().copied();
+    for c in clusters.clusters {
+        let members: Vec<usize> = c.into_iter().map(|i| idx[i]).collect();
+        if first.is_some_and(|f| members.contains(&f)) {
+            continue;
+        }
+        let near = members
+            .iter()
+            .any(|&i| tree.nearest_one(&pts[i]).is_some_and(|(_, d2)| d2 <= reach));
+        if near {
+            out.extend(members);
+        }
+    }
+    Ok(out)
 }
 
 /// The floor: the best-supported candidate plane the animal stands on.

@@ -260,7 +260,8 @@ fn truth_dims(t: &Truth) -> [f64; 8] {
 }
 
 /// Every dimension of `got` within `margin` of `reference` relative to the truth (both
-/// NaN counts as equal: unobservable in both).
+/// NaN counts as equal: unobservable in both; one that `got` measures and `reference`
+/// could not must be within `margin` of the truth itself).
 fn assert_close(label: &str, got: &ScanResult, reference: &ScanResult, truth: &Truth, margin: f64) {
     assert_close_but(label, got, reference, truth, margin, &[]);
 }
@@ -280,7 +281,11 @@ fn assert_close_but(
         if a.is_nan() && b.is_nan() {
             continue;
         }
-        let d = (a - b).abs() / t;
+        let d = if b.is_nan() && a.is_finite() {
+            (a - t).abs() / t
+        } else {
+            (a - b).abs() / t
+        };
         println!(
             "{label}: {name} {a:.4} vs {b:.4} (truth {t:.4}): {:.3} pp",
             100.0 * d
@@ -432,15 +437,22 @@ fn scan_writes_the_animals_mesh() -> Result<()> {
     Ok(())
 }
 
-/// The floor cropped away, legs kept, in random frames: the ground from the hooves.
+/// The floor cropped away, legs kept, in random frames: the ground from the hooves. The
+/// mesh cow's lower hind legs, seen below a gap the near legs leave, are clusters of
+/// their own: they join the animal (`hooves.join_tolerance`), or it finds no stance.
 #[test]
 fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
-    for (species, build, seed) in [
-        ("cattle", "bull", 4),
-        ("cattle", "cow", 7),
-        ("sheep", "ewe", 5),
+    let cow = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/animals/dairy_cow.ply"
+    );
+    for (species, build, seed, extra) in [
+        ("cattle", "bull", 4, vec![]),
+        ("cattle", "cow", 7, vec![]),
+        ("sheep", "ewe", 5, vec![]),
+        ("cattle", "", 3, vec![("animal.mesh", cow)]),
     ] {
-        let (views, _) = rig(species, build, seed)?;
+        let (views, _) = rig_with(species, build, seed, &extra)?;
         for (k, world_from_barn) in [z_down(), random_rigid(31), random_rigid(32)]
             .iter()
             .enumerate()
@@ -552,7 +564,7 @@ fn floorless_bull_is_measured_whole_in_a_frame_where_it_splits() -> Result<()> {
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
-#[ignore = "the hooves ground is not yet exact enough: bull hips +0.52 pp, cow -0.87 / -1.13, ram hips +1.85, lamb +1.18 / +2.49 off the floor measurement (goal 0.5 pp); see floorless_table"]
+#[ignore = "the hooves ground is not yet exact enough: bull hips +0.52 pp, ewe chest width -0.59, ram hips +1.85, lamb +1.18 / +2.49 off the floor measurement (goal 0.5 pp), and the floorless bull measures a chest depth the floor scan cannot, so its confidence is not below the floor scan's; see floorless_table"]
 fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
     let params = ScanParams::default();
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {
