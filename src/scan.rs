@@ -29,8 +29,8 @@
 //!    the animal, the ground is the plane the animal stands on, found from its own
 //!    points (the largest thick cluster and every cluster of at least
 //!    `cluster.min_size` points within `hooves.join_tolerance` of it: the pieces of legs
-//!    that occlusion split off) by [`crate::stance`]: separate small contact patches (hooves) whose hull
-//!    the centroid stands over, legs rising from them, the plane refitted through the
+//!    that occlusion split off) by [`crate::stance`]: separate small contact patches
+//!    (hooves) whose hull the centroid stands over, legs rising from them, the plane refitted through the
 //!    soles. The measurement's confidence is multiplied by `hooves.confidence`; a stance
 //!    on which the measurer finds no legs is refused with the `--up`/`--ground` error.
 //!    The outlier filter thins the sparse hoof bottoms away, so the plane is then moved
@@ -1055,8 +1055,8 @@ pub fn find_ground(
     }
     if found.is_none() {
         let all: Vec<usize> = (0..pts.len()).collect();
-        let animal = largest_animal(&pts, &all, params)?;
         if let Some(up) = up_c {
+            let animal = largest_animal(&pts, &all, params)?;
             let (plane, legs) = match hooves_plane(&pts, &animal, &up, params, true, 10) {
                 Some((plane, legs)) => (plane, legs),
                 None => {
@@ -1075,7 +1075,7 @@ pub fn find_ground(
             // No floor and no hint: the plane the animal stands on (crate::stance). The
             // stance needs every hoof, and occlusion (the far legs behind the near ones)
             // splits a leg's lower part off the body: the pieces near it join it.
-            let animal = with_pieces(&pts, &all, animal, params)?;
+            let animal = animal_with_pieces(&pts, &all, params)?;
             let animal_pts: Vec<[f32; 3]> = animal.iter().map(|&i| pts[i]).collect();
             // Thin legs (a lamb's) lose unequal parts of their feet to the filters: when
             // no stance is found, the contacts are looked for in a slab twice as deep,
@@ -1282,50 +1282,61 @@ fn largest_animal(
     idx: &[usize],
     params: &ScanParams,
 ) -> Result<Vec<usize>, ScanError> {
-    let sub: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
-    let clusters = euclidean_clusters(&sub, &params.cluster)?;
-    let count = clusters.clusters.len();
-    clusters
-        .clusters
-        .into_iter()
-        .map(|c| c.into_iter().map(|i| idx[i]).collect::<Vec<usize>>())
-        .find(|c| is_thick(pts, c, params.min_thickness))
-        .ok_or_else(|| {
-            ScanError::NoAnimal(format!(
-                "none of the {count} clusters of at least cluster.min_size = {} points is thick enough (animal.min_thickness = {}): only flat or thin objects",
-                params.cluster.min_size, params.min_thickness
-            ))
-        })
+    let (clusters, k) = animal_cluster(pts, idx, params)?;
+    Ok(clusters.into_iter().nth(k).unwrap_or_default())
 }
 
-/// `animal` (indices into `pts`) with every other cluster of `idx` (at least
-/// `cluster.min_size` points, so not stray pixels) that comes within
-/// `hooves.join_tolerance` of it: the pieces occlusion split off it, such as a leg's
-/// lower part seen below a gap.
-fn with_pieces(
+/// The clusters of `idx` (indices into `pts`, largest first) and which of them is the
+/// animal: the largest that is neither flat nor thin.
+fn animal_cluster(
     pts: &[[f32; 3]],
     idx: &[usize],
-    animal: Vec<usize>,
+    params: &ScanParams,
+) -> Result<(Vec<Vec<usize>>, usize), ScanError> {
+    let sub: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
+    let clusters: Vec<Vec<usize>> = euclidean_clusters(&sub, &params.cluster)?
+        .clusters
+        .into_iter()
+        .map(|c| c.into_iter().map(|i| idx[i]).collect())
+        .collect();
+    let k = clusters
+        .iter()
+        .position(|c| is_thick(pts, c, params.min_thickness))
+        .ok_or_else(|| {
+            ScanError::NoAnimal(format!(
+                "none of the {} clusters of at least cluster.min_size = {} points is thick enough (animal.min_thickness = {}): only flat or thin objects",
+                clusters.len(),
+                params.cluster.min_size,
+                params.min_thickness
+            ))
+        })?;
+    Ok((clusters, k))
+}
+
+/// The animal among the clusters of `idx` ([`animal_cluster`]) with every other cluster
+/// (at least `cluster.min_size` points, so not stray pixels) that comes within
+/// `hooves.join_tolerance` of it: the pieces occlusion split off it, such as a leg's
+/// lower part seen below a gap.
+fn animal_with_pieces(
+    pts: &[[f32; 3]],
+    idx: &[usize],
     params: &ScanParams,
 ) -> Result<Vec<usize>, ScanError> {
-    let sub: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
-    let clusters = euclidean_clusters(&sub, &params.cluster)?;
-    let body: Vec<[f32; 3]> = animal.iter().map(|&i| pts[i]).collect();
+    let (clusters, k) = animal_cluster(pts, idx, params)?;
+    let body: Vec<[f32; 3]> = clusters[k].iter().map(|&i| pts[i]).collect();
     let tree = PointTree::new(&body);
     let reach = (params.hooves_join_m * params.hooves_join_m) as f32;
-    let mut out = animal;
-    let first = out.first().copied();
-    for c in clusters.clusters {
-        let members: Vec<usize> = c.into_iter().map(|i| idx[i]).collect();
-        if first.is_some_and(|f| members.contains(&f)) {
-            continue;
-        }
-        let near = members
-            .iter()
-            .any(|&i| tree.nearest_one(&pts[i]).is_some_and(|(_, d2)| d2 <= reach));
-        if near {
-            out.extend(members);
-        }
+    let near = |c: &Vec<usize>| {
+        c.iter()
+            .any(|&i| tree.nearest_one(&pts[i]).is_some_and(|(_, d2)| d2 <= reach))
+    };
+    let mut out = clusters[k].clone();
+    for (_, c) in clusters
+        .iter()
+        .enumerate()
+        .filter(|(j, c)| *j != k && near(c))
+    {
+        out.extend_from_slice(c);
     }
     Ok(out)
 }
