@@ -453,13 +453,8 @@ mod tests {
     #[test]
     fn the_closed_form_eigenpair_agrees_with_the_iterative_one() {
         // Pseudo-random symmetric matrices, from isotropic to nearly planar and linear.
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::camera::rng::SplitMix64::new(0x2545_f491_4f6c_dd1d);
+        let mut next = || rng.next_f64() - 0.5;
         for case in 0..2000 {
             let flat = [0.2, 1e-2, 1e-4, 1e-6, 1e-8][case % 5];
             let axes: [f64; 3] = [1.0, 0.3 + next().abs(), flat];
