@@ -202,12 +202,29 @@ fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &EdgeSet) -> Option<Vec<[u32; 3]>
     let mut ring: Vec<usize> = (0..poly.len()).collect();
     let mut out = Vec::with_capacity(poly.len() - 2);
     let mut used: EdgeSet = EdgeSet::default();
+    // Each ring place's ear quality (its smallest 3-D angle), kept until a neighbour of
+    // it is cut: then that neighbour's ear has changed. NaN: not yet computed.
+    let mut quality = vec![f64::NAN; ring.len()];
     while ring.len() > 3 {
         let m = ring.len();
         let mut best: Option<(f64, usize)> = None;
         for k in 0..m {
             let (a, b, c) = (ring[(k + m - 1) % m], ring[k], ring[(k + 1) % m]);
             if cross(p2[a], p2[b], p2[c]) <= 0.0 {
+                continue;
+            }
+            if quality[k].is_nan() {
+                quality[k] = angles(&p3[a], &p3[b], &p3[c])
+                    .into_iter()
+                    .fold(f64::INFINITY, f64::min);
+            }
+            // Only a strictly better ear replaces the best (the first of equals wins),
+            // so one that cannot need not be tested further.
+            if best.is_some_and(|(q, _)| quality[k] <= q) {
+                continue;
+            }
+            let diagonal = edge_key(poly[a], poly[c]);
+            if edges.contains(&diagonal) || used.contains(&diagonal) {
                 continue;
             }
             let inside = ring.iter().any(|&q| {
@@ -218,15 +235,8 @@ fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &EdgeSet) -> Option<Vec<[u32; 3]>
                     && cross(p2[b], p2[c], p2[q]) >= 0.0
                     && cross(p2[c], p2[a], p2[q]) >= 0.0
             });
-            let diagonal = edge_key(poly[a], poly[c]);
-            if inside || edges.contains(&diagonal) || used.contains(&diagonal) {
-                continue;
-            }
-            let quality = angles(&p3[a], &p3[b], &p3[c])
-                .into_iter()
-                .fold(f64::INFINITY, f64::min);
-            if best.is_none_or(|(q, _)| quality > q) {
-                best = Some((quality, k));
+            if !inside {
+                best = Some((quality[k], k));
             }
         }
         let (_, k) = best?;
@@ -234,6 +244,11 @@ fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &EdgeSet) -> Option<Vec<[u32; 3]>
         out.push([poly[a], poly[b], poly[c]]);
         used.insert(edge_key(poly[a], poly[c]));
         ring.remove(k);
+        quality.remove(k);
+        // The cut corner's two neighbours have new ears.
+        let m = ring.len();
+        quality[(k + m - 1) % m] = f64::NAN;
+        quality[k % m] = f64::NAN;
     }
     let (a, b, c) = (ring[0], ring[1], ring[2]);
     if cross(p2[a], p2[b], p2[c]) <= 0.0 {

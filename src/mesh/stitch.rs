@@ -69,46 +69,153 @@ pub(crate) fn edge_key(a: u32, b: u32) -> u64 {
     (u64::from(lo) << 32) | u64::from(hi)
 }
 
-/// The triangles on an edge (at most two are ever accepted).
+/// The triangles on an edge (at most two are ever accepted): `u32::MAX` where none.
 #[derive(Debug, Clone, Copy)]
 struct Slot {
+    /// The edge's other (higher-numbered) end.
+    hi: u32,
     tris: [u32; 2],
-    count: u8,
+    /// The first triangle's corner off the edge.
+    third: u32,
+}
+
+impl Slot {
+    fn count(&self) -> usize {
+        usize::from(self.tris[0] != u32::MAX) + usize::from(self.tris[1] != u32::MAX)
+    }
+}
+
+/// Every edge the selection may give a triangle, by its lower-numbered end: the edges
+/// of vertex `v` are `slots[start[v]..start[v + 1]]`, each once. A row is a few
+/// neighbours long and the rows of nearby vertices lie together, so a triangle's edges
+/// are found with a short scan near the others' (a hash map's random probes were most
+/// of the stitching's time on large clouds).
+struct EdgeTable {
+    start: Vec<u32>,
+    slots: Vec<Slot>,
+}
+
+impl EdgeTable {
+    /// The table of the edges of `tris` over `n` vertices, no triangle on any yet, and
+    /// each triangle's slots (of its edges `t[k] -> t[k + 1]`).
+    fn new(n: usize, tris: &[[u32; 3]]) -> (EdgeTable, Vec<[u32; 3]>) {
+        // Room for every use of an edge by its lower end; each distinct edge is kept
+        // once, where it is first met, and the rows are packed together afterwards.
+        let mut room = vec![0u32; n + 1];
+        for t in tris {
+            for k in 0..3 {
+                room[t[k].min(t[(k + 1) % 3]) as usize + 1] += 1;
+            }
+        }
+        for v in 0..n {
+            room[v + 1] += room[v];
+        }
+        let mut his = vec![0u32; room[n] as usize];
+        let mut len = vec![0u32; n];
+        let at: Vec<[u32; 3]> = tris
+            .iter()
+            .map(|t| {
+                [0, 1, 2].map(|k| {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    let (lo, hi) = (a.min(b) as usize, a.max(b));
+                    let s = room[lo] as usize;
+                    let row = &mut his[s..s + len[lo] as usize + 1];
+                    let used = row.len() - 1;
+                    let k = row[..used]
+                        .iter()
+                        .position(|&h| h == hi)
+                        .unwrap_or_else(|| {
+                            row[used] = hi;
+                            len[lo] += 1;
+                            used
+                        });
+                    (s + k) as u32
+                })
+            })
+            .collect();
+        let mut start = vec![0u32; n + 1];
+        for v in 0..n {
+            start[v + 1] = start[v] + len[v];
+        }
+        let slots: Vec<Slot> = (0..n)
+            .flat_map(|v| {
+                let s = room[v] as usize;
+                his[s..s + len[v] as usize].iter().map(|&hi| Slot {
+                    hi,
+                    tris: [u32::MAX; 2],
+                    third: u32::MAX,
+                })
+            })
+            .collect();
+        // Each slot's place in its row is kept, so the packed place follows from the
+        // row's two starts.
+        let at = at
+            .into_iter()
+            .zip(tris)
+            .map(|(at, t)| {
+                [0, 1, 2].map(|k| {
+                    let lo = t[k].min(t[(k + 1) % 3]) as usize;
+                    at[k] - room[lo] + start[lo]
+                })
+            })
+            .collect();
+        (EdgeTable { start, slots }, at)
+    }
+
+    /// The slot of edge `{a, b}`, if it is in the table.
+    fn find(&self, a: u32, b: u32) -> Option<usize> {
+        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+        let (s, e) = (
+            self.start[lo as usize] as usize,
+            self.start[lo as usize + 1] as usize,
+        );
+        self.slots[s..e]
+            .iter()
+            .position(|x| x.hi == hi)
+            .map(|k| s + k)
+    }
+
+    /// The triangles on edge `{a, b}` (none when it is not in the table).
+    fn on(&self, a: u32, b: u32) -> &[u32] {
+        match self.find(a, b) {
+            Some(k) => {
+                let s = &self.slots[k];
+                &s.tris[..s.count()]
+            }
+            None => &[],
+        }
+    }
 }
 
 struct Builder<'a> {
     pos: &'a [Vec3],
     tris: Vec<[u32; 3]>,
-    edges: EdgeMap<Slot>,
+    edges: EdgeTable,
 }
 
 impl Builder<'_> {
-    fn slot(&self, a: u32, b: u32) -> Option<&Slot> {
-        self.edges.get(&edge_key(a, b))
-    }
-
     /// True when `t` may join: no edge full, no fold over a neighbour; with
     /// `need_boundary`, at least that many of its edges already have one triangle.
-    fn fits(&self, t: &[u32; 3], need_boundary: usize) -> bool {
+    /// `at`: the slots of its edges `t[k] -> t[k + 1]`.
+    fn fits(&self, t: &[u32; 3], at: &[u32; 3], need_boundary: usize) -> bool {
         let mut on_boundary = 0;
         for k in 0..3 {
             let (a, b, d) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
-            let Some(s) = self.slot(a, b) else {
-                // Too few edges left to reach need_boundary.
-                if on_boundary + (2 - k) < need_boundary {
-                    return false;
+            let s = &self.edges.slots[at[k] as usize];
+            match s.count() {
+                0 => {
+                    // Too few edges left to reach need_boundary.
+                    if on_boundary + (2 - k) < need_boundary {
+                        return false;
+                    }
+                    continue;
                 }
-                continue;
-            };
-            if s.count >= 2 {
-                return false;
+                1 => {}
+                _ => return false,
             }
             on_boundary += 1;
-            let other = &self.tris[s.tris[0] as usize];
-            let Some(&c) = other.iter().find(|&&v| v != a && v != b) else {
-                return false;
-            };
-            if other.contains(&d) {
+            let c = s.third;
+            if c == d {
                 return false; // the same triangle again
             }
             let (pa, e) = (
@@ -127,18 +234,17 @@ impl Builder<'_> {
         on_boundary >= need_boundary
     }
 
-    fn add(&mut self, t: [u32; 3]) {
+    /// Adds `t` with its edges' slots `at` (each with room, as [`Self::fits`] checked).
+    fn add(&mut self, t: [u32; 3], at: &[u32; 3]) {
         let id = self.tris.len() as u32;
         for k in 0..3 {
-            let s = self
-                .edges
-                .entry(edge_key(t[k], t[(k + 1) % 3]))
-                .or_insert(Slot {
-                    tris: [u32::MAX; 2],
-                    count: 0,
-                });
-            s.tris[s.count as usize] = id;
-            s.count += 1;
+            let s = &mut self.edges.slots[at[k] as usize];
+            if s.tris[0] == u32::MAX {
+                s.tris[0] = id;
+                s.third = t[(k + 2) % 3];
+            } else {
+                s.tris[1] = id;
+            }
         }
         self.tris.push(t);
     }
@@ -220,25 +326,36 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
         }
         run = end;
     }
-    let groups: Vec<(u32, f32, [u32; 3], [u32; 3])> =
-        order.iter().map(|o| groups[o.1 as usize]).collect();
+    // The edges' slots found in the proposers' order (near in space from one group to
+    // the next), then the groups in their ranked order with them.
+    let oriented: Vec<[u32; 3]> = groups.iter().map(|g| g.3).collect();
+    let (edges, at) = EdgeTable::new(pos.len(), &oriented);
+    drop(oriented);
+    let ranked: Vec<(u32, [u32; 3], [u32; 3])> = order
+        .iter()
+        .map(|o| {
+            let g = &groups[o.1 as usize];
+            (g.0, g.3, at[o.1 as usize])
+        })
+        .collect();
+    drop(at);
     let mut b = Builder {
         pos,
-        tris: Vec::with_capacity(groups.len()),
-        edges: EdgeMap::with_capacity_and_hasher(groups.len() * 2, Default::default()),
+        tris: Vec::with_capacity(ranked.len()),
+        edges,
     };
-    let split = groups.partition_point(|g| g.0 >= 2);
-    for g in &groups[..split] {
-        if b.fits(&g.3, 0) {
-            b.add(g.3);
+    let split = ranked.partition_point(|g| g.0 >= 2);
+    for g in &ranked[..split] {
+        if b.fits(&g.1, &g.2, 0) {
+            b.add(g.1, &g.2);
         }
     }
-    let mut rest: Vec<[u32; 3]> = groups[split..].iter().map(|g| g.3).collect();
+    let mut rest: Vec<([u32; 3], [u32; 3])> = ranked[split..].iter().map(|g| (g.1, g.2)).collect();
     for _ in 0..3 {
         let before = rest.len();
-        rest.retain(|t| {
-            if b.fits(t, 2) {
-                b.add(*t);
+        rest.retain(|(t, at)| {
+            if b.fits(t, at, 2) {
+                b.add(*t, at);
                 false
             } else {
                 true
@@ -256,12 +373,7 @@ fn runs(t: &[u32; 3], a: u32, b: u32) -> bool {
     (0..3).any(|k| t[k] == a && t[(k + 1) % 3] == b)
 }
 
-fn orient(
-    pos: &[Vec3],
-    normals: &[Vec3],
-    tris: &[[u32; 3]],
-    edges: &EdgeMap<Slot>,
-) -> Vec<[u32; 3]> {
+fn orient(pos: &[Vec3], normals: &[Vec3], tris: &[[u32; 3]], edges: &EdgeTable) -> Vec<[u32; 3]> {
     let n = tris.len();
     let mut out: Vec<[u32; 3]> = tris.to_vec();
     let mut seen = vec![false; n];
@@ -283,10 +395,7 @@ fn orient(
             let tri = out[t];
             for k in 0..3 {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                let Some(s) = edges.get(&edge_key(a, b)) else {
-                    continue;
-                };
-                for &u in &s.tris[..s.count as usize] {
+                for &u in edges.on(a, b) {
                     let u = u as usize;
                     if u == t || dropped[u] {
                         continue;
@@ -308,9 +417,8 @@ fn orient(
         let closed = piece.iter().all(|&t| {
             let tri = out[t];
             (0..3).all(|k| {
-                edges
-                    .get(&edge_key(tri[k], tri[(k + 1) % 3]))
-                    .is_some_and(|s| s.count == 2 && s.tris.iter().all(|&u| !dropped[u as usize]))
+                let on = edges.on(tri[k], tri[(k + 1) % 3]);
+                on.len() == 2 && on.iter().all(|&u| !dropped[u as usize])
             })
         });
         let score: f64 = piece
