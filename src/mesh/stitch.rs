@@ -69,128 +69,97 @@ pub(crate) fn edge_key(a: u32, b: u32) -> u64 {
     (u64::from(lo) << 32) | u64::from(hi)
 }
 
-/// The triangles on an edge (at most two are ever accepted): `u32::MAX` where none.
+/// An edge's use so far (at most two triangles are ever accepted on one).
 #[derive(Debug, Clone, Copy)]
 struct Slot {
-    /// The edge's other (higher-numbered) end.
-    hi: u32,
-    tris: [u32; 2],
-    /// The first triangle's corner off the edge.
+    /// The first triangle on it, and that triangle's corner off the edge.
+    first: u32,
     third: u32,
+    /// The number of triangles on it (low two bits), and the edge's place `k` in the
+    /// first one (`first[k] -> first[k + 1]`, above them).
+    state: u32,
 }
 
 impl Slot {
-    fn count(&self) -> usize {
-        usize::from(self.tris[0] != u32::MAX) + usize::from(self.tris[1] != u32::MAX)
+    const EMPTY: Slot = Slot {
+        first: u32::MAX,
+        third: u32::MAX,
+        state: 0,
+    };
+
+    fn count(&self) -> u32 {
+        self.state & 3
     }
 }
 
-/// Every edge the selection may give a triangle, by its lower-numbered end: the edges
-/// of vertex `v` are `slots[start[v]..start[v + 1]]`, each once. A row is a few
-/// neighbours long and the rows of nearby vertices lie together, so a triangle's edges
-/// are found with a short scan near the others' (a hash map's random probes were most
-/// of the stitching's time on large clouds).
-struct EdgeTable {
-    start: Vec<u32>,
-    slots: Vec<Slot>,
-}
-
-impl EdgeTable {
-    /// The table of the edges of `tris` over `n` vertices, no triangle on any yet, and
-    /// each triangle's slots (of its edges `t[k] -> t[k + 1]`).
-    fn new(n: usize, tris: &[[u32; 3]]) -> (EdgeTable, Vec<[u32; 3]>) {
-        // Room for every use of an edge by its lower end; each distinct edge is kept
-        // once, where it is first met, and the rows are packed together afterwards.
-        let mut room = vec![0u32; n + 1];
-        for t in tris {
-            for k in 0..3 {
-                room[t[k].min(t[(k + 1) % 3]) as usize + 1] += 1;
-            }
-        }
-        for v in 0..n {
-            room[v + 1] += room[v];
-        }
-        let mut his = vec![0u32; room[n] as usize];
-        let mut len = vec![0u32; n];
-        let at: Vec<[u32; 3]> = tris
-            .iter()
-            .map(|t| {
-                [0, 1, 2].map(|k| {
-                    let (a, b) = (t[k], t[(k + 1) % 3]);
-                    let (lo, hi) = (a.min(b) as usize, a.max(b));
-                    let s = room[lo] as usize;
-                    let row = &mut his[s..s + len[lo] as usize + 1];
-                    let used = row.len() - 1;
-                    let k = row[..used]
-                        .iter()
-                        .position(|&h| h == hi)
-                        .unwrap_or_else(|| {
-                            row[used] = hi;
-                            len[lo] += 1;
-                            used
-                        });
-                    (s + k) as u32
-                })
-            })
-            .collect();
-        let mut start = vec![0u32; n + 1];
-        for v in 0..n {
-            start[v + 1] = start[v] + len[v];
-        }
-        let slots: Vec<Slot> = (0..n)
-            .flat_map(|v| {
-                let s = room[v] as usize;
-                his[s..s + len[v] as usize].iter().map(|&hi| Slot {
-                    hi,
-                    tris: [u32::MAX; 2],
-                    third: u32::MAX,
-                })
-            })
-            .collect();
-        // Each slot's place in its row is kept, so the packed place follows from the
-        // row's two starts.
-        let at = at
-            .into_iter()
-            .zip(tris)
-            .map(|(at, t)| {
-                [0, 1, 2].map(|k| {
-                    let lo = t[k].min(t[(k + 1) % 3]) as usize;
-                    at[k] - room[lo] + start[lo]
-                })
-            })
-            .collect();
-        (EdgeTable { start, slots }, at)
-    }
-
-    /// The slot of edge `{a, b}`, if it is in the table.
-    fn find(&self, a: u32, b: u32) -> Option<usize> {
-        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-        let (s, e) = (
-            self.start[lo as usize] as usize,
-            self.start[lo as usize + 1] as usize,
-        );
-        self.slots[s..e]
-            .iter()
-            .position(|x| x.hi == hi)
-            .map(|k| s + k)
-    }
-
-    /// The triangles on edge `{a, b}` (none when it is not in the table).
-    fn on(&self, a: u32, b: u32) -> &[u32] {
-        match self.find(a, b) {
-            Some(k) => {
-                let s = &self.slots[k];
-                &s.tris[..s.count()]
-            }
-            None => &[],
+/// Numbers the distinct edges of `tris` (over `n` vertices) and returns how many there
+/// are and each triangle's edge numbers (of its edges `t[k] -> t[k + 1]`).
+///
+/// An edge is found in the row of its lower-numbered end (a few neighbours long), the
+/// triangles taken in their given order: the proposers' order, so that one triangle's
+/// rows lie near the last one's. The numbers are then packed row by row, so the edges
+/// of nearby vertices keep nearby slots. (Looking each triangle's edges up in a hash
+/// map as the ranked selection met them, at random places, was most of the stitching's
+/// time on large clouds.)
+fn number_edges(n: usize, tris: &[[u32; 3]]) -> (usize, Vec<[u32; 3]>) {
+    // Room for every use of an edge by its lower end; each distinct edge is kept once,
+    // where it is first met.
+    let mut room = vec![0u32; n + 1];
+    for t in tris {
+        for k in 0..3 {
+            room[t[k].min(t[(k + 1) % 3]) as usize + 1] += 1;
         }
     }
+    for v in 0..n {
+        room[v + 1] += room[v];
+    }
+    let mut his = vec![0u32; room[n] as usize];
+    let mut len = vec![0u32; n];
+    let at: Vec<[u32; 3]> = tris
+        .iter()
+        .map(|t| {
+            [0, 1, 2].map(|k| {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let (lo, hi) = (a.min(b) as usize, a.max(b));
+                let s = room[lo] as usize;
+                let used = len[lo] as usize;
+                let place = his[s..s + used]
+                    .iter()
+                    .position(|&h| h == hi)
+                    .unwrap_or_else(|| {
+                        his[s + used] = hi;
+                        len[lo] += 1;
+                        used
+                    });
+                (s + place) as u32
+            })
+        })
+        .collect();
+    // The rows packed: an edge's number is its row's packed start plus its place.
+    let mut start = vec![0u32; n + 1];
+    for v in 0..n {
+        start[v + 1] = start[v] + len[v];
+    }
+    let at = at
+        .into_iter()
+        .zip(tris)
+        .map(|(at, t)| {
+            [0, 1, 2].map(|k| {
+                let lo = t[k].min(t[(k + 1) % 3]) as usize;
+                at[k] - room[lo] + start[lo]
+            })
+        })
+        .collect();
+    (start[n] as usize, at)
 }
 
 struct Builder<'a> {
     pos: &'a [Vec3],
     tris: Vec<[u32; 3]>,
-    edges: EdgeTable,
+    /// Per triangle, the triangle across each edge `t[k] -> t[k + 1]` (`u32::MAX`: none).
+    links: Vec<[u32; 3]>,
+    /// Per edge (numbered by [`number_edges`]), its use so far.
+    edges: Vec<Slot>,
 }
 
 impl Builder<'_> {
@@ -201,7 +170,7 @@ impl Builder<'_> {
         let mut on_boundary = 0;
         for k in 0..3 {
             let (a, b, d) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
-            let s = &self.edges.slots[at[k] as usize];
+            let s = &self.edges[at[k] as usize];
             match s.count() {
                 0 => {
                     // Too few edges left to reach need_boundary.
@@ -234,19 +203,25 @@ impl Builder<'_> {
         on_boundary >= need_boundary
     }
 
-    /// Adds `t` with its edges' slots `at` (each with room, as [`Self::fits`] checked).
+    /// Adds `t` with its edges' slots `at` (each with room, as [`Self::fits`] checked),
+    /// linking it to the triangle already on each.
     fn add(&mut self, t: [u32; 3], at: &[u32; 3]) {
         let id = self.tris.len() as u32;
+        let mut links = [u32::MAX; 3];
         for k in 0..3 {
-            let s = &mut self.edges.slots[at[k] as usize];
-            if s.tris[0] == u32::MAX {
-                s.tris[0] = id;
+            let s = &mut self.edges[at[k] as usize];
+            if s.count() == 0 {
+                s.first = id;
                 s.third = t[(k + 2) % 3];
+                s.state = 1 | ((k as u32) << 2);
             } else {
-                s.tris[1] = id;
+                s.state = (s.state & !3) | 2;
+                links[k] = s.first;
+                self.links[s.first as usize][(s.state >> 2) as usize] = id;
             }
         }
         self.tris.push(t);
+        self.links.push(links);
     }
 }
 
@@ -329,7 +304,7 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
     // The edges' slots found in the proposers' order (near in space from one group to
     // the next), then the groups in their ranked order with them.
     let oriented: Vec<[u32; 3]> = groups.iter().map(|g| g.3).collect();
-    let (edges, at) = EdgeTable::new(pos.len(), &oriented);
+    let (n_edges, at) = number_edges(pos.len(), &oriented);
     drop(oriented);
     let ranked: Vec<(u32, [u32; 3], [u32; 3])> = order
         .iter()
@@ -342,7 +317,8 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
     let mut b = Builder {
         pos,
         tris: Vec::with_capacity(ranked.len()),
-        edges,
+        links: Vec::with_capacity(ranked.len()),
+        edges: vec![Slot::EMPTY; n_edges],
     };
     let split = ranked.partition_point(|g| g.0 >= 2);
     for g in &ranked[..split] {
@@ -365,7 +341,7 @@ pub(crate) fn stitch(pos: &[Vec3], normals: &[Vec3], mut cands: Vec<Candidate>) 
             break;
         }
     }
-    orient(pos, normals, &b.tris, &b.edges)
+    orient(pos, normals, &b.tris, &b.links)
 }
 
 /// True when triangle `t` runs the edge `a -> b`.
@@ -373,9 +349,10 @@ fn runs(t: &[u32; 3], a: u32, b: u32) -> bool {
     (0..3).any(|k| t[k] == a && t[(k + 1) % 3] == b)
 }
 
-fn orient(pos: &[Vec3], normals: &[Vec3], tris: &[[u32; 3]], edges: &EdgeTable) -> Vec<[u32; 3]> {
+fn orient(pos: &[Vec3], normals: &[Vec3], tris: &[[u32; 3]], links: &[[u32; 3]]) -> Vec<[u32; 3]> {
     let n = tris.len();
     let mut out: Vec<[u32; 3]> = tris.to_vec();
+    let mut flipped = vec![false; n];
     let mut seen = vec![false; n];
     let mut dropped = vec![false; n];
     let mut queue = std::collections::VecDeque::new();
@@ -393,33 +370,34 @@ fn orient(pos: &[Vec3], normals: &[Vec3], tris: &[[u32; 3]], edges: &EdgeTable) 
             }
             piece.push(t);
             let tri = out[t];
-            for k in 0..3 {
+            // The edges in the order the triangle now runs them (a flipped one runs
+            // its third edge first).
+            let order = if flipped[t] { [2, 1, 0] } else { [0, 1, 2] };
+            for (k, &e) in order.iter().enumerate() {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                for &u in edges.on(a, b) {
-                    let u = u as usize;
-                    if u == t || dropped[u] {
-                        continue;
+                let u = links[t][e];
+                if u == u32::MAX || dropped[u as usize] {
+                    continue;
+                }
+                let u = u as usize;
+                if !seen[u] {
+                    seen[u] = true;
+                    if runs(&out[u], a, b) {
+                        out[u] = [out[u][0], out[u][2], out[u][1]];
+                        flipped[u] = true;
                     }
-                    if !seen[u] {
-                        seen[u] = true;
-                        if runs(&out[u], a, b) {
-                            out[u] = [out[u][0], out[u][2], out[u][1]];
-                        }
-                        queue.push_back(u);
-                    } else if runs(&out[u], a, b) {
-                        dropped[u] = true;
-                    }
+                    queue.push_back(u);
+                } else if runs(&out[u], a, b) {
+                    dropped[u] = true;
                 }
             }
         }
         piece.retain(|&t| !dropped[t]);
         // Closed when every edge of the piece has two live triangles.
         let closed = piece.iter().all(|&t| {
-            let tri = out[t];
-            (0..3).all(|k| {
-                let on = edges.on(tri[k], tri[(k + 1) % 3]);
-                on.len() == 2 && on.iter().all(|&u| !dropped[u as usize])
-            })
+            links[t]
+                .iter()
+                .all(|&u| u != u32::MAX && !dropped[u as usize])
         });
         let score: f64 = piece
             .iter()
