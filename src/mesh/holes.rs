@@ -16,7 +16,6 @@
 //! whose patch would reuse an edge of the mesh, is left open.
 
 use super::gp3::angles;
-use super::quality::edge_uses;
 use super::stitch::{edge_key, face_key, EdgeMap, EdgeSet};
 use super::{v3, Mesh};
 use crate::camera::shapes::Vec3;
@@ -25,22 +24,73 @@ use crate::camera::shapes::Vec3;
 /// their boundary edges (a chain that does not close, on a badly oriented mesh, is
 /// returned as it is).
 pub fn boundary_loops(mesh: &Mesh) -> Vec<Vec<u32>> {
-    loops_of(&mesh.triangles, &edge_uses(&mesh.triangles))
+    loops_of(&mesh.triangles, &Incidence::new(mesh))
 }
 
-/// [`boundary_loops`] from the triangles' edge uses. Loops start at the lowest vertex
+/// The corners of every triangle at each vertex: the triangle `[v, a, b]` (turned to
+/// start at `v`) gives `v` the entry `[a, b]`. An edge's triangles and a triangle's
+/// repeats are then found in one short row, where hash maps of all the edges and faces
+/// were most of the hole closing's time on large meshes.
+struct Incidence {
+    start: Vec<u32>,
+    others: Vec<[u32; 2]>,
+}
+
+impl Incidence {
+    fn new(mesh: &Mesh) -> Incidence {
+        let n = mesh.vertices.len();
+        let mut start = vec![0u32; n + 1];
+        for t in &mesh.triangles {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for v in 0..n {
+            start[v + 1] += start[v];
+        }
+        let mut fill = start.clone();
+        let mut others = vec![[0u32; 2]; start[n] as usize];
+        for t in &mesh.triangles {
+            for k in 0..3 {
+                let v = t[k] as usize;
+                others[fill[v] as usize] = [t[(k + 1) % 3], t[(k + 2) % 3]];
+                fill[v] += 1;
+            }
+        }
+        Incidence { start, others }
+    }
+
+    fn row(&self, v: u32) -> &[[u32; 2]] {
+        let v = v as usize;
+        &self.others[self.start[v] as usize..self.start[v + 1] as usize]
+    }
+
+    /// The triangles on edge `{a, b}`.
+    fn uses(&self, a: u32, b: u32) -> usize {
+        self.row(a)
+            .iter()
+            .filter(|o| o[0] == b || o[1] == b)
+            .count()
+    }
+
+    /// Whether some triangle has the corners of `t`.
+    fn has_face(&self, t: &[u32; 3]) -> bool {
+        self.row(t[0])
+            .iter()
+            .any(|o| (o[0] == t[1] && o[1] == t[2]) || (o[0] == t[2] && o[1] == t[1]))
+    }
+}
+
+/// [`boundary_loops`] from the triangles' incidence. Loops start at the lowest vertex
 /// left with a boundary edge leaving it; at a vertex with several, the one to the
 /// highest-numbered vertex is followed first.
-fn loops_of<S: std::hash::BuildHasher>(
-    triangles: &[[u32; 3]],
-    uses: &std::collections::HashMap<u64, super::quality::EdgeUse, S>,
-) -> Vec<Vec<u32>> {
+fn loops_of(triangles: &[[u32; 3]], incidence: &Incidence) -> Vec<Vec<u32>> {
     // The boundary edges a -> b, sorted: a vertex's outgoing edges are one run, by head.
     let mut out: Vec<(u32, u32)> = Vec::new();
     for t in triangles {
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);
-            if uses.get(&edge_key(a, b)).is_some_and(|u| u.count == 1) {
+            if incidence.uses(a, b) == 1 {
                 out.push((a, b));
             }
         }
@@ -87,15 +137,12 @@ fn loops_of<S: std::hash::BuildHasher>(
 /// Closes every boundary loop of at most `max_edges` edges (see the module
 /// documentation); returns how many were closed.
 pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
-    let uses = edge_uses(&mesh.triangles);
-    let loops = loops_of(&mesh.triangles, &uses);
-    let mut edges: EdgeSet = EdgeSet::with_capacity_and_hasher(uses.len(), Default::default());
-    edges.extend(uses.keys().copied());
+    let incidence = Incidence::new(mesh);
+    let loops = loops_of(&mesh.triangles, &incidence);
     let piece_size = piece_sizes(mesh);
-    let key = face_key;
-    let mut faces: EdgeSet<u128> =
-        EdgeSet::with_capacity_and_hasher(mesh.triangles.len(), Default::default());
-    faces.extend(mesh.triangles.iter().map(key));
+    // The patches' own edges and faces (the mesh's are in `incidence`).
+    let mut patch_edges: EdgeSet = EdgeSet::default();
+    let mut patch_faces: EdgeSet<u128> = EdgeSet::default();
     let mut filled = 0;
     for lp in loops.iter().flat_map(|l| simple_loops(l)) {
         if lp.len() < 3 || lp.len() > max_edges {
@@ -108,15 +155,20 @@ pub fn fill_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
         }
         // The patch runs the loop backwards.
         let poly: Vec<u32> = lp.iter().rev().copied().collect();
-        if let Some(patch) = clip_ears(mesh, &poly, &edges) {
+        let has_edge =
+            |a: u32, b: u32| incidence.uses(a, b) > 0 || patch_edges.contains(&edge_key(a, b));
+        if let Some(patch) = clip_ears(mesh, &poly, has_edge) {
             // A patch repeating a triangle would make a two-sided sliver, not a surface.
-            if patch.iter().any(|t| faces.contains(&key(t))) {
+            if patch
+                .iter()
+                .any(|t| incidence.has_face(t) || patch_faces.contains(&face_key(t)))
+            {
                 continue;
             }
-            faces.extend(patch.iter().map(key));
+            patch_faces.extend(patch.iter().map(face_key));
             for t in &patch {
                 for k in 0..3 {
-                    edges.insert(edge_key(t[k], t[(k + 1) % 3]));
+                    patch_edges.insert(edge_key(t[k], t[(k + 1) % 3]));
                 }
             }
             mesh.triangles.extend(patch);
@@ -173,7 +225,12 @@ fn simple_loops(lp: &[u32]) -> Vec<Vec<u32>> {
 }
 
 /// Ear-clips polygon `poly` (vertex indices, the patch's orientation), or None.
-fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &EdgeSet) -> Option<Vec<[u32; 3]>> {
+/// `has_edge`: whether the mesh (with the patches so far) has an edge.
+fn clip_ears(
+    mesh: &Mesh,
+    poly: &[u32],
+    has_edge: impl Fn(u32, u32) -> bool,
+) -> Option<Vec<[u32; 3]>> {
     let p3: Vec<Vec3> = poly
         .iter()
         .map(|&i| v3(mesh.vertices[i as usize]))
@@ -224,7 +281,7 @@ fn clip_ears(mesh: &Mesh, poly: &[u32], edges: &EdgeSet) -> Option<Vec<[u32; 3]>
                 continue;
             }
             let diagonal = edge_key(poly[a], poly[c]);
-            if edges.contains(&diagonal) || used.contains(&diagonal) {
+            if used.contains(&diagonal) || has_edge(poly[a], poly[c]) {
                 continue;
             }
             let inside = ring.iter().any(|&q| {
