@@ -146,7 +146,7 @@ pub fn flip_towards_viewpoint(point: [f32; 3], normal: [f32; 3], viewpoint: [f32
 }
 
 /// Normals of every point (see the module docs). A radius neighbourhood is searched in
-/// a grid of radius-sized cubes over the points' box ([`CubeGrid`]: the same points as
+/// a grid of radius-sized cubes over the points' box (`CubeGrid`: the same points as
 /// the kd-tree's radius search, fewer steps), or, for a box of too many cubes (a few
 /// stray points far out), in a kd-tree; `k` nearest always in a kd-tree.
 pub fn estimate_normals(
