@@ -12,14 +12,16 @@
 //! Sums are taken in f64 around the query point (in [`fit_plane`]: the first point of the
 //! set), so clouds far from the origin keep their precision.
 //!
-//! [`estimate_normals`] searches a radius neighbourhood in a grid of radius-sized cubes
-//! (the same points the kd-tree's radius search finds, unit-tested against it; on the
-//! classifier's 1942-point cow cluster the normals take about a quarter less time), a
-//! `k`-nearest one in a kd-tree; [`estimate_normals_with_tree`] uses the kd-tree given.
+//! [`estimate_normals`] searches a radius neighbourhood in the filter's grid of cubes a
+//! radius wide (the same points the kd-tree's radius search finds, unit-tested against
+//! it; on the classifier's 1942-point cow cluster the normals take about a quarter less
+//! time), a `k`-nearest one in a kd-tree; [`estimate_normals_with_tree`] uses the
+//! kd-tree given.
 
 use nalgebra::{Matrix3, SymmetricEigen};
 
 use crate::cloud::{Cloud, CloudError, Field};
+use crate::filter::grid::{dist_sq, Candidates, PointGrid};
 use crate::spatial::PointTree;
 
 /// How a point's neighbourhood is chosen.
@@ -146,145 +148,48 @@ pub fn flip_towards_viewpoint(point: [f32; 3], normal: [f32; 3], viewpoint: [f32
 }
 
 /// Normals of every point (see the module docs). A radius neighbourhood is searched in
-/// a grid of radius-sized cubes over the points' box (`CubeGrid`: the same points as
-/// the kd-tree's radius search, fewer steps), or, for a box of too many cubes (a few
-/// stray points far out), in a kd-tree; `k` nearest always in a kd-tree.
+/// the filter's uniform grid of cubes a radius wide (`filter::grid::PointGrid`: the same
+/// points as the kd-tree's radius search, fewer steps), the block around each cube read
+/// once for all its points; `k` nearest in a kd-tree.
 pub fn estimate_normals(
     points: &[[f32; 3]],
     params: &NormalParams,
     viewpoint: [f32; 3],
 ) -> Result<Vec<PointNormal>, NormalError> {
     check(params, viewpoint)?;
-    if params.k == 0 {
-        let radius = params.radius as f32;
-        if let Some(grid) = CubeGrid::new(points, radius) {
-            return Ok(points
-                .iter()
-                .map(|p| {
-                    let mut moments = Moments::new(p);
-                    grid.visit_within(p, radius, |q| moments.add(q));
-                    moments.normal(p, viewpoint)
-                })
-                .collect());
-        }
+    if params.k > 0 {
+        let tree = PointTree::new(points);
+        return estimate_normals_with_tree(points, &tree, params, viewpoint);
     }
-    let tree = PointTree::new(points);
-    estimate_normals_with_tree(points, &tree, params, viewpoint)
-}
-
-/// The finite points sorted into cubes of one search radius over their bounding box,
-/// each cube's points together (by cube, x slowest, then by index), so a radius search
-/// reads the runs of the 3 x 3 columns along z around the query's cube.
-struct CubeGrid {
-    lo: [f64; 3],
-    cell: f64,
-    dims: [usize; 3],
-    /// Cube `c`'s points are `points[start[c]..start[c + 1]]`.
-    start: Vec<u32>,
-    points: Vec<[f32; 3]>,
-}
-
-/// The most cubes a [`CubeGrid`] may have per point (more: a box mostly empty).
-const MAX_CUBES_PER_POINT: usize = 64;
-
-impl CubeGrid {
-    /// `None` for no finite point, a radius that is not a positive finite number, or a box
-    /// of more than [`MAX_CUBES_PER_POINT`] cubes per point (plus 65536: a cloud is a
-    /// surface, so most of its box is empty).
-    fn new(points: &[[f32; 3]], radius: f32) -> Option<CubeGrid> {
-        if !(radius.is_finite() && radius > 0.0) {
-            return None;
-        }
-        let finite: Vec<[f32; 3]> = points
-            .iter()
-            .filter(|p| p.iter().all(|c| c.is_finite()))
-            .copied()
-            .collect();
-        let first = finite.first()?;
-        let (mut lo, mut hi) = (first.map(f64::from), first.map(f64::from));
-        for p in &finite {
-            for a in 0..3 {
-                lo[a] = lo[a].min(f64::from(p[a]));
-                hi[a] = hi[a].max(f64::from(p[a]));
-            }
-        }
-        // A hair over the radius, so a point closer than the radius along an axis is
-        // never two cubes away, whatever the rounding of the cube index.
-        let cell = f64::from(radius) * (1.0 + 1e-6);
-        let dims = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / cell).floor() as usize + 1);
-        let cubes = dims[0]
-            .checked_mul(dims[1])
-            .and_then(|v| v.checked_mul(dims[2]))
-            .filter(|&v| v <= MAX_CUBES_PER_POINT * finite.len() + 65536)?;
-        let cube_of = |p: &[f32; 3]| {
-            let c = [0, 1, 2]
-                .map(|a| (((f64::from(p[a]) - lo[a]) / cell).floor() as usize).min(dims[a] - 1));
-            (c[0] * dims[1] + c[1]) * dims[2] + c[2]
-        };
-        let mut start = vec![0u32; cubes + 1];
-        let cube: Vec<usize> = finite.iter().map(cube_of).collect();
-        for &c in &cube {
-            start[c + 1] += 1;
-        }
-        for c in 0..cubes {
-            start[c + 1] += start[c];
-        }
-        let mut fill = start.clone();
-        let mut sorted = vec![[0f32; 3]; finite.len()];
-        for (p, &c) in finite.iter().zip(&cube) {
-            sorted[fill[c] as usize] = *p;
-            fill[c] += 1;
-        }
-        Some(CubeGrid {
-            lo,
-            cell,
-            dims,
-            start,
-            points: sorted,
-        })
+    let radius = params.radius as f32;
+    let r_sq = radius * radius;
+    let finite: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].iter().all(|c| c.is_finite()))
+        .collect();
+    let mut out = vec![PointNormal::NAN; points.len()];
+    if finite.is_empty() {
+        return Ok(out);
     }
-
-    /// Calls `visit` for every point closer than `radius` to `q` (strictly, the squared
-    /// distance in f32 summed x, y, z as the kd-tree computes it), as the kd-tree's
-    /// radius search finds them.
-    fn visit_within(&self, q: &[f32; 3], radius: f32, mut visit: impl FnMut(&[f32; 3])) {
-        if !q.iter().all(|c| c.is_finite()) {
-            return;
-        }
-        let r_sq = radius * radius;
-        let at = |a: usize| {
-            let c = ((f64::from(q[a]) - self.lo[a]) / self.cell).floor();
-            // Cubes -1 ..= dims: the query may lie outside the box (it need not be one
-            // of the points).
-            c.clamp(-1.0, self.dims[a] as f64) as i64
-        };
-        let (cx, cy, cz) = (at(0), at(1), at(2));
-        let range = |c: i64, a: usize| {
-            let lo = (c - 1).max(0);
-            let hi = (c + 1).min(self.dims[a] as i64 - 1);
-            (lo, hi)
-        };
-        let ((x0, x1), (y0, y1), (z0, z1)) = (range(cx, 0), range(cy, 1), range(cz, 2));
-        if x0 > x1 || y0 > y1 || z0 > z1 {
-            return;
-        }
-        for x in x0..=x1 {
-            for y in y0..=y1 {
-                // The column's cubes z0..=z1 are one run.
-                let base = (x as usize * self.dims[1] + y as usize) * self.dims[2];
-                let (s, e) = (
-                    self.start[base + z0 as usize] as usize,
-                    self.start[base + z1 as usize + 1] as usize,
-                );
-                for p in &self.points[s..e] {
-                    let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
-                    if dx * dx + dy * dy + dz * dz < r_sq {
-                        visit(p);
-                    }
+    let kept: Vec<[f32; 3]> = finite.iter().map(|&i| points[i]).collect();
+    // A hair over the radius, so a point closer than the radius along an axis is never
+    // two cubes away, whatever the rounding of the cube index.
+    let grid = PointGrid::new(&kept, f64::from(radius) * (1.0 + 1e-6));
+    let mut block = Candidates::default();
+    for ci in 0..grid.cells() {
+        block.gather(&grid, grid.cell_coords(ci), 1, false);
+        for at in grid.cell_range(ci) {
+            let p = [grid.xs[at], grid.ys[at], grid.zs[at]];
+            let mut moments = Moments::new(&p);
+            for ((&x, &y), &z) in block.xs.iter().zip(&block.ys).zip(&block.zs) {
+                let q = [x, y, z];
+                if dist_sq(p, q) < r_sq {
+                    moments.add(&q);
                 }
             }
+            out[finite[grid.order[at] as usize]] = moments.normal(&p, viewpoint);
         }
     }
+    Ok(out)
 }
 
 /// Normals of every point with a kd-tree already built over `points`.
@@ -676,16 +581,16 @@ mod tests {
         }
     }
 
-    /// The cube grid finds exactly the kd-tree's radius neighbourhoods, points at
-    /// exactly the radius (coordinates on a lattice) and queries off the box included,
-    /// and steps aside for a box of too many cubes.
+    /// The grid's radius neighbourhoods give the kd-tree's normals: points at exactly
+    /// the radius (coordinates on a lattice), a NaN point and a stray point far out
+    /// included.
     #[test]
-    fn the_cube_grid_finds_the_kd_trees_neighbours() {
+    fn the_grid_gives_the_kd_trees_normals() {
         let mut rng = crate::camera::rng::SplitMix64::new(0x5eed);
         for case in 0..6 {
             let n = 300 + 100 * case;
             // On a 1 cm lattice (many distances exactly a radius), or jittered.
-            let points: Vec<[f32; 3]> = (0..n)
+            let mut points: Vec<[f32; 3]> = (0..n)
                 .map(|_| {
                     let v = [0, 1, 2].map(|_| rng.next_f64() * 0.3);
                     if case % 2 == 0 {
@@ -694,36 +599,32 @@ mod tests {
                         v.map(|c| c as f32)
                     }
                 })
-                .chain([[f32::NAN, 0.0, 0.0]])
                 .collect();
+            points.push([f32::NAN, 0.0, 0.0]);
+            if case == 5 {
+                points.push([1000.0, 1000.0, 1000.0]);
+            }
             let tree = PointTree::new(&points);
-            for radius in [0.01f32, 0.02, 0.05, 0.3] {
-                let grid = CubeGrid::new(&points, radius).expect("a compact box");
-                let queries = points.iter().copied().chain([
-                    [-0.04, 0.1, 0.1],
-                    [0.35, 0.31, -0.02],
-                    [f32::NAN; 3],
-                ]);
-                for q in queries {
-                    let mut ours: Vec<[u32; 3]> = Vec::new();
-                    grid.visit_within(&q, radius, |p| ours.push(p.map(f32::to_bits)));
-                    let mut theirs: Vec<[u32; 3]> = tree
-                        .within_radius(&q, radius)
-                        .into_iter()
-                        .map(|(i, _)| points[i].map(f32::to_bits))
-                        .collect();
-                    ours.sort_unstable();
-                    theirs.sort_unstable();
-                    assert_eq!(ours, theirs, "case {case} radius {radius} query {q:?}");
+            for radius in [0.01, 0.02, 0.05, 0.3] {
+                let params = NormalParams { k: 0, radius };
+                let ours = estimate_normals(&points, &params, [0.0; 3]).expect("normals");
+                let theirs =
+                    estimate_normals_with_tree(&points, &tree, &params, [0.0; 3]).expect("normals");
+                for (k, (a, b)) in ours.iter().zip(&theirs).enumerate() {
+                    assert_eq!(
+                        a.is_finite(),
+                        b.is_finite(),
+                        "case {case} r {radius} point {k}"
+                    );
+                    if a.is_finite() {
+                        for c in 0..3 {
+                            assert!((a.normal[c] - b.normal[c]).abs() < 1e-6, "{a:?} {b:?}");
+                        }
+                        assert!((a.curvature - b.curvature).abs() < 1e-6, "{a:?} {b:?}");
+                    }
                 }
             }
         }
-        // A stray point a kilometre out: too many cubes, the kd-tree is used instead.
-        let far = [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [1000.0, 1000.0, 1000.0]];
-        assert!(CubeGrid::new(&far, 0.01).is_none());
-        let normals = estimate_normals(&far, &NormalParams { k: 0, radius: 0.01 }, [0.0; 3])
-            .expect("normals");
-        assert!(normals.iter().all(|n| !n.is_finite()));
     }
 
     #[test]

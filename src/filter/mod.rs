@@ -27,7 +27,7 @@ pub mod range_correction;
 pub mod statistical;
 pub mod voxel;
 
-mod grid;
+pub(crate) mod grid;
 mod sort;
 
 use crate::cloud::Cloud;
