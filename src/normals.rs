@@ -221,6 +221,22 @@ pub fn estimate_normals_with_tree(
         .collect())
 }
 
+/// The normal at `p` of its neighbourhood `neighbours` (indices into `points`), flipped
+/// towards `viewpoint`, and its surface variation, as [`estimate_normals_with_tree`]
+/// gives it for the same neighbours; NaN under three.
+pub(crate) fn normal_of_neighbours(
+    points: &[[f32; 3]],
+    p: &[f32; 3],
+    neighbours: &[usize],
+    viewpoint: [f32; 3],
+) -> PointNormal {
+    let mut moments = Moments::new(p);
+    for &i in neighbours {
+        moments.add(&points[i]);
+    }
+    moments.normal(p, viewpoint)
+}
+
 /// First and second moments of a neighbourhood, in f64 about an origin.
 struct Moments {
     origin: [f64; 3],

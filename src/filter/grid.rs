@@ -264,6 +264,19 @@ impl Candidates {
         m
     }
 
+    /// [`Candidates::dist_sq_bits_below`] with each distance's candidate: the keys
+    /// `distance bits << 32 | sorted position` (gathered `with_pos`), so that they sort
+    /// by distance, then by position. Branch-free.
+    pub(crate) fn dist_sq_keys_below(&self, q: [f32; 3], limit: u32, out: &mut [u64]) -> usize {
+        let mut m = 0;
+        for (((&x, &y), &z), &pos) in self.xs.iter().zip(&self.ys).zip(&self.zs).zip(&self.pos) {
+            let d = dist_sq(q, [x, y, z]).to_bits();
+            out[m] = u64::from(d) << 32 | u64::from(pos);
+            m += usize::from(d < limit);
+        }
+        m
+    }
+
     /// How many candidates lie within `max_sq_bits` (an `f32` bit pattern) of `q`.
     pub(crate) fn count_within(&self, q: [f32; 3], max_sq: f32) -> usize {
         self.xs
@@ -332,12 +345,32 @@ pub(crate) fn knn_sq_distances(
     kk: usize,
     mut visit: impl FnMut(usize, &mut [f32]),
 ) {
+    knn_search(points, kk, false, &mut |i, d, _| visit(i, d));
+}
+
+/// For every point `i` of `points` (all finite), calls `visit(i, neighbours)` with the
+/// indices of its `kk` nearest points of the cloud (itself among them, at distance 0),
+/// nearest first; of points at the same distance, which are counted and their order
+/// follow the grid's order. `kk` is clamped to the number of points. The distances of
+/// the neighbours are exactly those of a brute-force search with [`dist_sq`].
+pub(crate) fn knn_indices(points: &[[f32; 3]], kk: usize, mut visit: impl FnMut(usize, &[u32])) {
+    knn_search(points, kk, true, &mut |i, _, n| visit(i, n));
+}
+
+/// [`knn_sq_distances`] and [`knn_indices`]: `visit(i, distances, indices)`, the indices
+/// (nearest first) only `with_indices`, the distances in no particular order without.
+fn knn_search(
+    points: &[[f32; 3]],
+    kk: usize,
+    with_indices: bool,
+    visit: &mut impl FnMut(usize, &mut [f32], &[u32]),
+) {
     let kk = kk.min(points.len());
     if kk == 0 {
         return;
     }
     let mut grid = knn_grid(points, kk);
-    let mut search = KnnSearch::new(kk);
+    let mut search = KnnSearch::new(kk, with_indices);
     // The fine grid: every point, cell by cell.
     let mut failed = Vec::new();
     for ci in 0..grid.cells() {
@@ -348,7 +381,7 @@ pub(crate) fn knn_sq_distances(
             grid.cell_coords(ci),
             queries,
             &mut failed,
-            &mut visit,
+            visit,
         );
     }
     // Coarser grids for the rest, their queries grouped by cell.
@@ -368,14 +401,7 @@ pub(crate) fn knn_sq_distances(
                 end += 1;
             }
             let c = grid.cell_of(points[queries[start] as usize]);
-            search.cell(
-                &grid,
-                points,
-                c,
-                &queries[start..end],
-                &mut still,
-                &mut visit,
-            );
+            search.cell(&grid, points, c, &queries[start..end], &mut still, visit);
             start = end;
         }
         failed = still;
@@ -389,19 +415,27 @@ const HINT_SLACK: f32 = 1.3;
 /// The buffers of a k-nearest search, reused from cell to cell.
 struct KnnSearch {
     kk: usize,
+    /// Also the neighbours' indices (into `found`), not only their distances.
+    with_indices: bool,
     cand: Candidates,
     near: Vec<u32>,
+    /// The candidates' keys ([`Candidates::dist_sq_keys_below`]), `with_indices`.
+    keys: Vec<u64>,
+    found: Vec<u32>,
     pending: Vec<u32>,
     next: Vec<u32>,
     best: Vec<f32>,
 }
 
 impl KnnSearch {
-    fn new(kk: usize) -> KnnSearch {
+    fn new(kk: usize, with_indices: bool) -> KnnSearch {
         KnnSearch {
             kk,
+            with_indices,
             cand: Candidates::default(),
             near: Vec::new(),
+            keys: Vec::new(),
+            found: Vec::with_capacity(kk),
             pending: Vec::new(),
             next: Vec::new(),
             best: vec![0.0; kk],
@@ -418,7 +452,7 @@ impl KnnSearch {
         c: [i64; 3],
         queries: &[u32],
         failed: &mut Vec<u32>,
-        visit: &mut impl FnMut(usize, &mut [f32]),
+        visit: &mut impl FnMut(usize, &mut [f32], &[u32]),
     ) {
         let kk = self.kk;
         self.pending.clear();
@@ -429,7 +463,7 @@ impl KnnSearch {
             if self.pending.is_empty() {
                 return;
             }
-            self.cand.gather(grid, c, s, false);
+            self.cand.gather(grid, c, s, self.with_indices);
             let whole = grid.block_covers_grid(c, s);
             self.next.clear();
             for &qi in &self.pending {
@@ -452,6 +486,38 @@ impl KnnSearch {
                     }
                     ((clear * clear * (1.0 - 1e-5)) as f32).to_bits()
                 };
+                if self.with_indices {
+                    if self.keys.len() < self.cand.len() {
+                        self.keys.resize(self.cand.len(), 0);
+                    }
+                    let tight = hint.map_or(limit, |h| limit.min((h * HINT_SLACK).to_bits()));
+                    let mut m = self.cand.dist_sq_keys_below(q, tight, &mut self.keys);
+                    if m < kk && tight < limit {
+                        m = self.cand.dist_sq_keys_below(q, limit, &mut self.keys);
+                    }
+                    if m < kk {
+                        self.next.push(qi);
+                        continue;
+                    }
+                    let chosen = &mut self.keys[..m];
+                    if m > kk {
+                        chosen.select_nth_unstable(kk - 1);
+                    }
+                    let chosen = &mut chosen[..kk];
+                    chosen.sort_unstable();
+                    self.found.clear();
+                    self.found.extend(
+                        chosen
+                            .iter()
+                            .map(|&key| grid.order[(key & 0xffff_ffff) as usize]),
+                    );
+                    for (o, &key) in self.best.iter_mut().zip(chosen.iter()) {
+                        *o = f32::from_bits((key >> 32) as u32);
+                    }
+                    hint = Some(self.best[kk - 1]);
+                    visit(qi as usize, &mut self.best, &self.found);
+                    continue;
+                }
                 if self.near.len() < self.cand.len() {
                     self.near.resize(self.cand.len(), 0);
                 }
@@ -476,7 +542,7 @@ impl KnnSearch {
                     *o = f32::from_bits(b);
                 }
                 hint = Some(f32::from_bits(kth));
-                visit(qi as usize, &mut self.best);
+                visit(qi as usize, &mut self.best, &[]);
             }
             std::mem::swap(&mut self.pending, &mut self.next);
         }
@@ -586,6 +652,25 @@ pub(crate) mod tests {
                 );
             });
             assert!(seen.iter().all(|&s| s), "every point visited");
+        }
+    }
+
+    #[test]
+    fn knn_indices_are_the_brute_force_neighbours_nearest_first() {
+        for (n, kk, seed) in [(1, 1, 1), (7, 20, 2), (500, 20, 3), (3000, 10, 4)] {
+            let pts = test_cloud(n, seed);
+            let mut seen = vec![false; n];
+            knn_indices(&pts, kk, |i, found| {
+                seen[i] = true;
+                let want = brute_knn(&pts, i, kk);
+                let got: Vec<f32> = found
+                    .iter()
+                    .map(|&j| dist_sq(pts[i], pts[j as usize]))
+                    .collect();
+                assert_eq!(got, want, "n {n} point {i}");
+                assert_eq!(dist_sq(pts[i], pts[found[0] as usize]), 0.0);
+            });
+            assert!(seen.iter().all(|s| *s), "n {n}");
         }
     }
 

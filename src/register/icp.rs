@@ -2,12 +2,14 @@
 
 use super::nearest::NearTree;
 use super::{skew, v64, IcpParams, Method, RegisterError, Registration};
-use crate::normals::{self, NormalParams};
+use crate::filter::grid::knn_indices;
+use crate::normals;
 use crate::spatial::PointTree;
 use nalgebra::{
     Cholesky, DMatrix, DVector, Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion,
     Vector3, Vector6,
 };
+use std::sync::OnceLock;
 
 /// Eigenvalues a local covariance is regularised to (normal direction first), as in
 /// Segal et al.'s plane-to-plane GICP and small_gicp.
@@ -22,7 +24,8 @@ const ABSOLUTE_MSE_M2: f64 = 1e-12;
 /// that grows view by view is indexed once per view.
 pub struct Target {
     points: Vec<[f32; 3]>,
-    tree: PointTree,
+    /// Built on first use ([`Target::tree`]): the registration itself does not need it.
+    tree: OnceLock<PointTree>,
     /// The correspondence search (nearest point within the distance).
     near: NearTree,
     normals: Option<Vec<Vector3<f64>>>,
@@ -45,31 +48,25 @@ impl Target {
                 needed: 3,
             });
         }
-        let tree = PointTree::new(&points);
+        let near = NearTree::new(&points);
         let (mut normals, mut covariances) = (None, None);
         match params.method {
             Method::PointToPoint => {}
             Method::PointToPlane => {
-                let estimated = normals::estimate_normals_with_tree(
+                normals = Some(neighbourhoods(
                     &points,
-                    &tree,
-                    &NormalParams {
-                        k: params.neighbours,
-                        radius: 0.0,
+                    params.neighbours,
+                    Vector3::zeros(),
+                    |p, around| {
+                        v64(&normals::normal_of_neighbours(&points, p, around, [0.0; 3]).normal)
                     },
-                    [0.0; 3],
-                )
-                .map_err(|e| RegisterError::Normals(e.to_string()))?;
-                normals = Some(estimated.iter().map(|n| v64(&n.normal)).collect::<Vec<_>>());
+                ))
             }
-            Method::Gicp => {
-                covariances = Some(plane_covariances(&points, &tree, params.neighbours))
-            }
+            Method::Gicp => covariances = Some(plane_covariances(&points, params.neighbours)),
         }
-        let near = NearTree::new(&points);
         Ok(Target {
             points,
-            tree,
+            tree: OnceLock::new(),
             near,
             normals,
             covariances,
@@ -81,34 +78,44 @@ impl Target {
         &self.points
     }
 
-    /// The kd-tree over [`Target::points`].
+    /// The kd-tree over [`Target::points`] (built at the first call).
     pub fn tree(&self) -> &PointTree {
-        &self.tree
+        self.tree.get_or_init(|| PointTree::new(&self.points))
     }
 }
 
+/// `f(point, its k nearest points)` of every point of `points` (all finite; the point
+/// itself among its neighbours, first), by the filter's grid search
+/// (`filter::grid::knn_indices`); `empty` where none was found.
+fn neighbourhoods<T: Clone>(
+    points: &[[f32; 3]],
+    k: usize,
+    empty: T,
+    mut f: impl FnMut(&[f32; 3], &[usize]) -> T,
+) -> Vec<T> {
+    let mut out = vec![empty; points.len()];
+    let mut around = Vec::with_capacity(k);
+    knn_indices(points, k, |i, found| {
+        around.clear();
+        around.extend(found.iter().map(|&j| j as usize));
+        out[i] = f(&points[i], &around);
+    });
+    out
+}
+
 /// Each point's covariance of its `k` nearest neighbours, regularised to a plane
-/// ([`GICP_PLANE_EIGENVALUES`]); the identity where fewer than 3 neighbours exist.
-fn plane_covariances(points: &[[f32; 3]], tree: &PointTree, k: usize) -> Vec<Matrix3<f64>> {
-    let mut indices = Vec::with_capacity(k);
-    points
-        .iter()
-        .map(|p| {
-            indices.clear();
-            indices.extend(tree.nearest_k(p, k).into_iter().map(|(i, _)| i));
-            match normals::fit_plane(points, &indices) {
-                Some(plane) => {
-                    let mut c = Matrix3::zeros();
-                    for (e, &w) in plane.eigenvectors.iter().zip(&GICP_PLANE_EIGENVALUES) {
-                        let v = Vector3::new(e[0], e[1], e[2]);
-                        c += w * v * v.transpose();
-                    }
-                    c
-                }
-                None => Matrix3::identity(),
-            }
-        })
-        .collect()
+/// ([`GICP_PLANE_EIGENVALUES`]: `e0 n n^T + e1 (I - n n^T)` with the neighbourhood's
+/// normal `n`); the identity where fewer than 3 neighbours exist or no normal is defined.
+fn plane_covariances(points: &[[f32; 3]], k: usize) -> Vec<Matrix3<f64>> {
+    let [across, along, _] = GICP_PLANE_EIGENVALUES;
+    neighbourhoods(points, k, Matrix3::identity(), |p, around| {
+        let n = v64(&normals::normal_of_neighbours(points, p, around, [0.0; 3]).normal);
+        if n.iter().all(|v| v.is_finite()) {
+            Matrix3::identity() * along - n * n.transpose() * (along - across)
+        } else {
+            Matrix3::identity()
+        }
+    })
 }
 
 /// Registers `source` onto `target` from `guess` (see [`register_to`]); the target is
@@ -248,8 +255,7 @@ fn register_within(
             if target.covariances.is_none() {
                 return Err(needs("covariances"));
             }
-            let tree = PointTree::new(&finite);
-            Some(plane_covariances(&finite, &tree, params.neighbours))
+            Some(plane_covariances(&finite, params.neighbours))
         }
         Method::PointToPlane if target.normals.is_none() => return Err(needs("normals")),
         _ => None,
@@ -261,6 +267,7 @@ fn register_within(
     let mut pairs: Vec<Pair> = Vec::with_capacity(src.len());
     let mut scratch: Vec<f64> = Vec::with_capacity(src.len());
     let mut moved: Vec<Vector3<f64>> = vec![Vector3::zeros(); src.len()];
+    let mut hints = vec![usize::MAX; src.len()];
     let mut previous_mse: Option<f64> = None;
     let mut converged = false;
     let mut iterations = 0;
@@ -270,7 +277,9 @@ fn register_within(
     };
     for iteration in 1..=params.max_iterations {
         iterations = iteration;
-        correspond(&src, &current, target, max_sq, &mut moved, &mut pairs);
+        correspond(
+            &src, &current, target, max_sq, &mut moved, &mut pairs, &mut hints,
+        );
         if params.rejection_median_factor > 0.0 {
             reject_by_median(&mut pairs, &mut scratch, params.rejection_median_factor);
         }
@@ -329,7 +338,9 @@ fn register_within(
         previous_mse = Some(mse);
     }
 
-    correspond(&src, &current, target, max_sq, &mut moved, &mut pairs);
+    correspond(
+        &src, &current, target, max_sq, &mut moved, &mut pairs, &mut hints,
+    );
     let fitness = pairs.len() as f64 / src.len() as f64;
     let rmse_m = if pairs.is_empty() {
         0.0
@@ -365,7 +376,8 @@ fn is_finite(iso: &Isometry3<f64>) -> bool {
 }
 
 /// Moves every source point by `current` (into `moved`) and pairs it with its nearest
-/// target point within the distance (into `pairs`).
+/// target point within the distance (into `pairs`); `hints` holds each source point's
+/// previous partner (`usize::MAX`: none), updated.
 fn correspond(
     src: &[Vector3<f64>],
     current: &Isometry3<f64>,
@@ -373,6 +385,7 @@ fn correspond(
     max_sq: f64,
     moved: &mut [Vector3<f64>],
     pairs: &mut Vec<Pair>,
+    hints: &mut [usize],
 ) {
     pairs.clear();
     // The search is in f32: its bound a hair wider, the f64 distance decides.
@@ -380,7 +393,10 @@ fn correspond(
     for (i, (p, m)) in src.iter().zip(moved.iter_mut()).enumerate() {
         *m = current.transform_point(&Point3::from(*p)).coords;
         let q = [m.x as f32, m.y as f32, m.z as f32];
-        if let Some((j, _)) = target.near.nearest_within(&q, bound) {
+        // The previous iteration's partner bounds the search (the answer is the same).
+        let hint = (hints[i] != usize::MAX).then_some(hints[i]);
+        if let Some((j, _)) = target.near.nearest_within_near(&q, bound, hint) {
+            hints[i] = j;
             // The distance in f64 (the tree's is of the f32 query).
             let d_sq = (v64(&target.points[j]) - *m).norm_squared();
             if d_sq <= max_sq {

@@ -9,7 +9,7 @@
 //! bounded nearest point, which is most of ICP's time.
 
 /// Points per leaf at most.
-const LEAF: usize = 6;
+const LEAF: usize = 12;
 
 #[derive(Clone, Copy)]
 struct Node {
@@ -31,6 +31,8 @@ pub(crate) struct NearTree {
     points: Vec<[f32; 3]>,
     /// `points[k]` is input point `index[k]`.
     index: Vec<u32>,
+    /// Input point `i` is `points[slot[i]]`.
+    slot: Vec<u32>,
     nodes: Vec<Node>,
 }
 
@@ -42,20 +44,46 @@ impl NearTree {
         if !order.is_empty() {
             build(points, &mut order, 0, &mut nodes);
         }
+        let mut slot = vec![0; order.len()];
+        for (k, &i) in order.iter().enumerate() {
+            slot[i as usize] = k as u32;
+        }
         NearTree {
             points: order.iter().map(|&i| points[i as usize]).collect(),
             index: order,
+            slot,
             nodes,
         }
     }
 
     /// The nearest point to `q` with a squared distance at most `max_sq`: (input
-    /// index, squared distance), `None` when there is none.
+    /// index, squared distance), `None` when there is none. Of points at the same
+    /// distance, the first in the tree's order.
+    #[cfg(test)]
     pub(crate) fn nearest_within(&self, q: &[f32; 3], max_sq: f32) -> Option<(usize, f32)> {
+        self.nearest_within_near(q, max_sq, None)
+    }
+
+    /// [`NearTree::nearest_within`] given a point (input index) that is probably near
+    /// the answer, as the previous answer for a query that has moved a little: its
+    /// distance bounds the search from the start, so that fewer branches are opened.
+    /// The answer is the same as without the hint.
+    pub(crate) fn nearest_within_near(
+        &self,
+        q: &[f32; 3],
+        max_sq: f32,
+        hint: Option<usize>,
+    ) -> Option<(usize, f32)> {
         if self.nodes.is_empty() {
             return None;
         }
         let mut best = (usize::MAX, max_sq);
+        if let Some(k) = hint.and_then(|i| self.slot.get(i)).map(|&k| k as usize) {
+            let d = dist_sq(&self.points[k], q);
+            if d <= max_sq {
+                best = (k, d);
+            }
+        }
         self.search(0, q, &mut best);
         (best.0 != usize::MAX).then(|| (self.index[best.0] as usize, best.1))
     }
@@ -64,10 +92,10 @@ impl NearTree {
         let n = self.nodes[node];
         if n.axis == LEAF_AXIS {
             for k in n.start as usize..n.end as usize {
-                let p = &self.points[k];
-                let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
-                let d = dx * dx + dy * dy + dz * dz;
-                if d < best.1 || (d <= best.1 && best.0 == usize::MAX) {
+                let d = dist_sq(&self.points[k], q);
+                // Ties go to the first point in the tree's order, whatever was found
+                // first (the hint or not).
+                if d < best.1 || (d == best.1 && k < best.0) {
                     *best = (k, d);
                 }
             }
@@ -84,6 +112,11 @@ impl NearTree {
             self.search(far as usize, q, best);
         }
     }
+}
+
+fn dist_sq(p: &[f32; 3], q: &[f32; 3]) -> f32 {
+    let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+    dx * dx + dy * dy + dz * dz
 }
 
 /// Builds the subtree over `order` (indices into `points`) whose first point will sit at
@@ -145,6 +178,25 @@ mod tests {
     }
 
     #[test]
+    fn points_at_the_same_distance_go_to_the_first_in_the_trees_order() {
+        // A grid: many points at exactly the same distance from its cell centres.
+        let points: Vec<[f32; 3]> = (0..400)
+            .map(|i| [(i % 20) as f32 * 0.25, (i / 20) as f32 * 0.25, 0.0])
+            .collect();
+        let tree = NearTree::new(&points);
+        for i in 0..19 {
+            let q = [i as f32 * 0.25 + 0.125, 2.125, 0.0];
+            let got = tree.nearest_within(&q, 1.0).map(|g| g.0);
+            for hint in 0..points.len() {
+                assert_eq!(
+                    tree.nearest_within_near(&q, 1.0, Some(hint)).map(|g| g.0),
+                    got
+                );
+            }
+        }
+    }
+
+    #[test]
     fn the_bounded_nearest_point_is_the_brute_force_one() {
         for (n, seed) in [(1, 3), (5, 7), (7, 11), (1400, 0x9e37_79b9), (5000, 42)] {
             let points = cloud(n, seed);
@@ -165,6 +217,11 @@ mod tests {
                     (None, None) => {}
                     (Some(g), Some(b)) => assert_eq!(g.1, b.1, "n {n} query {k}"),
                     other => panic!("n {n} query {k}: {other:?}"),
+                }
+                // A hint (near or far, inside the bound or not) changes nothing.
+                for hint in [0, k * 7919 % n, got.map_or(n / 2, |g| g.0), n + 3] {
+                    let hinted = tree.nearest_within_near(q, max_sq, Some(hint));
+                    assert_eq!(hinted, got, "n {n} query {k} hint {hint}");
                 }
             }
         }
