@@ -200,6 +200,21 @@ pub struct Outcome {
     /// Frames in which the classifier accepted no cluster (the animal was missed):
     /// `frame` mode 0 or 1 (1: not measured), `sequence` those left out of the model.
     pub missed_frames: usize,
+    /// The measured cloud's frame from the barn's (the truth's), where it is known
+    /// (`frame` and `rig`): to compare the landmarks with the truth's.
+    pub ground_from_barn: Option<nalgebra::Isometry3<f64>>,
+}
+
+/// `ground_from_camera * camera_from_barn` of a camera pose.
+fn ground_from_barn(
+    ground_from_camera: &nalgebra::Isometry3<f64>,
+    pose: &Pose,
+) -> nalgebra::Isometry3<f64> {
+    let camera_from_barn = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::from(pose.to_camera(&Vec3::zeros())),
+        nalgebra::UnitQuaternion::from_matrix(&pose.rotation.transpose()),
+    );
+    ground_from_camera * camera_from_barn
 }
 
 /// The measurement error of a frame whose animal the classifier missed.
@@ -394,6 +409,12 @@ pub fn run_with(
         animal,
         measure_ms,
         missed_frames,
+        ground_from_barn: match mode {
+            Mode::Rig => Some(nalgebra::Isometry3::identity()),
+            _ => poses
+                .last()
+                .map(|p| ground_from_barn(&seg.ground_from_camera, p)),
+        },
     })
 }
 
@@ -688,6 +709,7 @@ pub fn run_sequence(
             animal: model.points.clone(),
             measure_ms,
             missed_frames,
+            ground_from_barn: model_ground.map(|g| ground_from_barn(&g, &pose)),
         },
         surface: surface_stats,
         first_view: first_view.ok_or("the first view is empty")?,
@@ -940,6 +962,7 @@ pub fn run_rig_refined(
             measure_ms,
             // Rig mode takes the largest cluster: no classifier, nothing missed.
             missed_frames: 0,
+            ground_from_barn: Some(nalgebra::Isometry3::identity()),
         },
         surface,
         surface_known,

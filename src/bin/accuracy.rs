@@ -439,6 +439,15 @@ fn print_case(i: u64, o: &Outcome) {
             if std::env::var_os("ACCURACY_LANDMARKS").is_some() {
                 let t = &o.truth;
                 let lm = &m.landmarks;
+                // The truth in the measured cloud's frame where it is known (the
+                // barn's otherwise), and the measured point's offset from it along the
+                // measured body axis (forward), across it (left) and up.
+                let to_ground = |b: &livestock_perception::camera::Vec3| {
+                    let p = nalgebra::Point3::new(b.x, b.y, b.z);
+                    o.ground_from_barn.map_or(p, |g| g * p)
+                };
+                let f = m.axis.forward;
+                let left = [-f[1], f[0]];
                 for (name, truth, got) in [
                     ("withers", t.withers, &lm.withers),
                     ("hip", t.hip, &lm.hip),
@@ -447,8 +456,21 @@ fn print_case(i: u64, o: &Outcome) {
                     ("pin", t.pin_bone, &lm.pin_bone),
                 ] {
                     let g = got.as_ref().map(|l| l.position);
+                    let truth = to_ground(&truth);
+                    let offset = match (g, o.ground_from_barn) {
+                        (Some(g), Some(_)) => {
+                            let d = [g[0] - truth.x, g[1] - truth.y, g[2] - truth.z];
+                            format!(
+                                " offset forward {:+.0} left {:+.0} up {:+.0} mm",
+                                1e3 * (d[0] * f[0] + d[1] * f[1]),
+                                1e3 * (d[0] * left[0] + d[1] * left[1]),
+                                1e3 * d[2]
+                            )
+                        }
+                        _ => String::new(),
+                    };
                     println!(
-                        "    {name}: truth [{:.3} {:.3} {:.3}] got {:?}",
+                        "    {name}: truth [{:.3} {:.3} {:.3}] got {:?}{offset}",
                         truth.x,
                         truth.y,
                         truth.z,
