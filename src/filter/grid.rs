@@ -486,19 +486,24 @@ impl KnnSearch {
                     }
                     ((clear * clear * (1.0 - 1e-5)) as f32).to_bits()
                 };
+                // First under a tighter bound guessed from the previous query's k-th
+                // distance (neighbouring queries have similar ones): fewer to sort.
+                let tight = hint.map_or(limit, |h| limit.min((h * HINT_SLACK).to_bits()));
+                let cand = &self.cand;
+                let under = if self.with_indices {
+                    under_bound(&mut self.keys, cand.len(), kk, tight, limit, |b, out| {
+                        cand.dist_sq_keys_below(q, b, out)
+                    })
+                } else {
+                    under_bound(&mut self.near, cand.len(), kk, tight, limit, |b, out| {
+                        cand.dist_sq_bits_below(q, b, out)
+                    })
+                };
+                let Some(m) = under else {
+                    self.next.push(qi);
+                    continue;
+                };
                 if self.with_indices {
-                    if self.keys.len() < self.cand.len() {
-                        self.keys.resize(self.cand.len(), 0);
-                    }
-                    let tight = hint.map_or(limit, |h| limit.min((h * HINT_SLACK).to_bits()));
-                    let mut m = self.cand.dist_sq_keys_below(q, tight, &mut self.keys);
-                    if m < kk && tight < limit {
-                        m = self.cand.dist_sq_keys_below(q, limit, &mut self.keys);
-                    }
-                    if m < kk {
-                        self.next.push(qi);
-                        continue;
-                    }
                     let chosen = &mut self.keys[..m];
                     if m > kk {
                         chosen.select_nth_unstable(kk - 1);
@@ -518,20 +523,6 @@ impl KnnSearch {
                     visit(qi as usize, &mut self.best, &self.found);
                     continue;
                 }
-                if self.near.len() < self.cand.len() {
-                    self.near.resize(self.cand.len(), 0);
-                }
-                // First under a tighter bound guessed from the previous query's k-th
-                // distance (neighbouring queries have similar ones): fewer to sort.
-                let tight = hint.map_or(limit, |h| limit.min((h * HINT_SLACK).to_bits()));
-                let mut m = self.cand.dist_sq_bits_below(q, tight, &mut self.near);
-                if m < kk && tight < limit {
-                    m = self.cand.dist_sq_bits_below(q, limit, &mut self.near);
-                }
-                if m < kk {
-                    self.next.push(qi);
-                    continue;
-                }
                 let chosen = &mut self.near[..m];
                 let kth = if m > kk {
                     *chosen.select_nth_unstable(kk - 1).1
@@ -548,6 +539,27 @@ impl KnnSearch {
         }
         failed.extend_from_slice(&self.pending);
     }
+}
+
+/// The entries `below(bound, buf)` writes for the candidates under `tight`, or else
+/// under `limit` (`buf` grown to the `n` candidates first): their count when it is at
+/// least `kk`, `None` when even `limit` leaves fewer.
+fn under_bound<T: Copy + Default>(
+    buf: &mut Vec<T>,
+    n: usize,
+    kk: usize,
+    tight: u32,
+    limit: u32,
+    below: impl Fn(u32, &mut [T]) -> usize,
+) -> Option<usize> {
+    if buf.len() < n {
+        buf.resize(n, T::default());
+    }
+    let mut m = below(tight, buf);
+    if m < kk && tight < limit {
+        m = below(limit, buf);
+    }
+    (m >= kk).then_some(m)
 }
 
 /// For every point of `points` (all finite), whether at least `min_count` points of the
