@@ -335,9 +335,6 @@ pub enum RegisterError {
     /// The step could not be solved or is not finite (degenerate geometry, e.g. one plane).
     #[error("diverged at iteration {iteration}: {reason}")]
     Diverged { iteration: usize, reason: String },
-    /// The target's normals could not be estimated.
-    #[error("estimating the target's normals: {0}")]
-    Normals(String),
     /// After alignment too small a share of the source lies on the target.
     #[error("fitness {fitness:.3} after {iterations} iterations (share of source points within {max_distance_m} m of the target) is below min_fitness {min_fitness}; rmse {rmse_m:.4} m")]
     LowFitness {
