@@ -35,6 +35,7 @@ use crate::calibrate::{calibrate, CalibrateParams, Targets};
 use crate::camera::barn::{
     add_posed_animal, add_styled_animal, AnimalDims, AnimalStyle, Placement, Trunk,
 };
+use crate::camera::driver::world_from_camera;
 use crate::camera::gait::Gait;
 use crate::camera::model::{CameraModel, Pose};
 use crate::camera::render::Renderer;
@@ -200,8 +201,8 @@ pub struct Outcome {
     /// Frames in which the classifier accepted no cluster (the animal was missed):
     /// `frame` mode 0 or 1 (1: not measured), `sequence` those left out of the model.
     pub missed_frames: usize,
-    /// The measured cloud's frame from the barn's (the truth's), where it is known
-    /// (`frame` and `rig`): to compare the landmarks with the truth's.
+    /// The measured cloud's frame from the barn's (the truth's; in `sequence` the first
+    /// view's ground frame), to compare the landmarks with the truth's.
     pub ground_from_barn: Option<nalgebra::Isometry3<f64>>,
 }
 
@@ -210,11 +211,7 @@ fn ground_from_barn(
     ground_from_camera: &nalgebra::Isometry3<f64>,
     pose: &Pose,
 ) -> nalgebra::Isometry3<f64> {
-    let camera_from_barn = nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::from(pose.to_camera(&Vec3::zeros())),
-        nalgebra::UnitQuaternion::from_matrix(&pose.rotation.transpose()),
-    );
-    ground_from_camera * camera_from_barn
+    ground_from_camera * world_from_camera(pose).inverse()
 }
 
 /// The measurement error of a frame whose animal the classifier missed.
