@@ -8,6 +8,8 @@
 //! and is used for the neighbourhoods (normals, covariances); this one answers only the
 //! bounded nearest point, which is most of ICP's time.
 
+use crate::filter::grid::dist_sq;
+
 /// Points per leaf at most.
 const LEAF: usize = 12;
 
@@ -79,7 +81,7 @@ impl NearTree {
         }
         let mut best = (usize::MAX, max_sq);
         if let Some(k) = hint.and_then(|i| self.slot.get(i)).map(|&k| k as usize) {
-            let d = dist_sq(&self.points[k], q);
+            let d = dist_sq(self.points[k], *q);
             if d <= max_sq {
                 best = (k, d);
             }
@@ -92,7 +94,7 @@ impl NearTree {
         let n = self.nodes[node];
         if n.axis == LEAF_AXIS {
             for k in n.start as usize..n.end as usize {
-                let d = dist_sq(&self.points[k], q);
+                let d = dist_sq(self.points[k], *q);
                 // Ties go to the first point in the tree's order, whatever was found
                 // first (the hint or not).
                 if d < best.1 || (d == best.1 && k < best.0) {
@@ -112,11 +114,6 @@ impl NearTree {
             self.search(far as usize, q, best);
         }
     }
-}
-
-fn dist_sq(p: &[f32; 3], q: &[f32; 3]) -> f32 {
-    let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
-    dx * dx + dy * dy + dz * dz
 }
 
 /// Builds the subtree over `order` (indices into `points`) whose first point will sit at
