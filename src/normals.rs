@@ -21,7 +21,7 @@
 use nalgebra::{Matrix3, SymmetricEigen};
 
 use crate::cloud::{Cloud, CloudError, Field};
-use crate::filter::grid::{dist_sq, Candidates, PointGrid};
+use crate::filter::grid::{dist_sq, knn_indices, Candidates, PointGrid};
 use crate::spatial::PointTree;
 
 /// How a point's neighbourhood is chosen.
@@ -163,14 +163,11 @@ pub fn estimate_normals(
     }
     let radius = params.radius as f32;
     let r_sq = radius * radius;
-    let finite: Vec<usize> = (0..points.len())
-        .filter(|&i| points[i].iter().all(|c| c.is_finite()))
-        .collect();
+    let (finite, kept) = finite_points(points);
     let mut out = vec![PointNormal::NAN; points.len()];
     if finite.is_empty() {
         return Ok(out);
     }
-    let kept: Vec<[f32; 3]> = finite.iter().map(|&i| points[i]).collect();
     // A hair over the radius, so a point closer than the radius along an axis is never
     // two cubes away, whatever the rounding of the cube index.
     let grid = PointGrid::new(&kept, f64::from(radius) * (1.0 + 1e-6));
@@ -190,6 +187,39 @@ pub fn estimate_normals(
         }
     }
     Ok(out)
+}
+
+/// The indices of the finite points of `points`, and those points.
+fn finite_points(points: &[[f32; 3]]) -> (Vec<usize>, Vec<[f32; 3]>) {
+    let finite: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].iter().all(|c| c.is_finite()))
+        .collect();
+    let kept = finite.iter().map(|&i| points[i]).collect();
+    (finite, kept)
+}
+
+/// The normals of [`estimate_normals`] with `k` nearest neighbours (k > 0), the
+/// neighbours found by the filter's grid k-nearest search (`filter::grid::knn_indices`)
+/// instead of the kd-tree: the same distances, fewer steps (ICP's normals and
+/// covariances). Of several points at the same distance the grid may count another
+/// than the kd-tree does, so the kd-tree path stays where recorded answers depend on
+/// the last bits (the mesher's PCL comparison).
+pub(crate) fn estimate_normals_knn_grid(
+    points: &[[f32; 3]],
+    k: usize,
+    viewpoint: [f32; 3],
+) -> Vec<PointNormal> {
+    let (finite, kept) = finite_points(points);
+    let mut out = vec![PointNormal::NAN; points.len()];
+    knn_indices(&kept, k, |i, found| {
+        let p = &kept[i];
+        let mut moments = Moments::new(p);
+        for &j in found {
+            moments.add(&kept[j as usize]);
+        }
+        out[finite[i]] = moments.normal(p, viewpoint);
+    });
+    out
 }
 
 /// Normals of every point with a kd-tree already built over `points`.
@@ -219,22 +249,6 @@ pub fn estimate_normals_with_tree(
             moments.normal(p, viewpoint)
         })
         .collect())
-}
-
-/// The normal at `p` of its neighbourhood `neighbours` (indices into `points`), flipped
-/// towards `viewpoint`, and its surface variation, as [`estimate_normals_with_tree`]
-/// gives it for the same neighbours; NaN under three.
-pub(crate) fn normal_of_neighbours(
-    points: &[[f32; 3]],
-    p: &[f32; 3],
-    neighbours: &[usize],
-    viewpoint: [f32; 3],
-) -> PointNormal {
-    let mut moments = Moments::new(p);
-    for &i in neighbours {
-        moments.add(&points[i]);
-    }
-    moments.normal(p, viewpoint)
 }
 
 /// First and second moments of a neighbourhood, in f64 about an origin.

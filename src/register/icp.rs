@@ -2,7 +2,6 @@
 
 use super::nearest::NearTree;
 use super::{skew, v64, IcpParams, Method, RegisterError, Registration};
-use crate::filter::grid::knn_indices;
 use crate::normals;
 use crate::spatial::PointTree;
 use nalgebra::{
@@ -52,16 +51,7 @@ impl Target {
         let (mut normals, mut covariances) = (None, None);
         match params.method {
             Method::PointToPoint => {}
-            Method::PointToPlane => {
-                normals = Some(neighbourhoods(
-                    &points,
-                    params.neighbours,
-                    Vector3::zeros(),
-                    |p, around| {
-                        v64(&normals::normal_of_neighbours(&points, p, around, [0.0; 3]).normal)
-                    },
-                ))
-            }
+            Method::PointToPlane => normals = Some(plane_normals(&points, params.neighbours)),
             Method::Gicp => covariances = Some(plane_covariances(&points, params.neighbours)),
         }
         Ok(Target {
@@ -84,23 +74,12 @@ impl Target {
     }
 }
 
-/// `f(point, its k nearest points)` of every point of `points` (all finite; the point
-/// itself among its neighbours, first), by the filter's grid search
-/// (`filter::grid::knn_indices`); `empty` where none was found.
-fn neighbourhoods<T: Clone>(
-    points: &[[f32; 3]],
-    k: usize,
-    empty: T,
-    mut f: impl FnMut(&[f32; 3], &[usize]) -> T,
-) -> Vec<T> {
-    let mut out = vec![empty; points.len()];
-    let mut around = Vec::with_capacity(k);
-    knn_indices(points, k, |i, found| {
-        around.clear();
-        around.extend(found.iter().map(|&j| j as usize));
-        out[i] = f(&points[i], &around);
-    });
-    out
+/// Each point's normal of its `k` nearest neighbours (sign arbitrary; NaN under three).
+fn plane_normals(points: &[[f32; 3]], k: usize) -> Vec<Vector3<f64>> {
+    normals::estimate_normals_knn_grid(points, k, [0.0; 3])
+        .iter()
+        .map(|n| v64(&n.normal))
+        .collect()
 }
 
 /// Each point's covariance of its `k` nearest neighbours, regularised to a plane
@@ -108,14 +87,16 @@ fn neighbourhoods<T: Clone>(
 /// normal `n`); the identity where fewer than 3 neighbours exist or no normal is defined.
 fn plane_covariances(points: &[[f32; 3]], k: usize) -> Vec<Matrix3<f64>> {
     let [across, along, _] = GICP_PLANE_EIGENVALUES;
-    neighbourhoods(points, k, Matrix3::identity(), |p, around| {
-        let n = v64(&normals::normal_of_neighbours(points, p, around, [0.0; 3]).normal);
-        if n.iter().all(|v| v.is_finite()) {
-            Matrix3::identity() * along - n * n.transpose() * (along - across)
-        } else {
-            Matrix3::identity()
-        }
-    })
+    plane_normals(points, k)
+        .iter()
+        .map(|n| {
+            if n.iter().all(|v| v.is_finite()) {
+                Matrix3::identity() * along - n * n.transpose() * (along - across)
+            } else {
+                Matrix3::identity()
+            }
+        })
+        .collect()
 }
 
 /// Registers `source` onto `target` from `guess` (see [`register_to`]); the target is
