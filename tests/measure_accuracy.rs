@@ -182,6 +182,19 @@ fn one_side_frame_body_length_is_right_or_nan() {
     length_right_or_nan(&outcomes);
 }
 
+/// One side frame of the loft bull (seed 31001, cattle 3) whose girth section, seen from
+/// one side, once gave a chest width 30 % and a girth 5 % short: a parabola through the
+/// ends of the top's and the underside's outlines on the far side, with no wall seen
+/// between them, bulged past both and passed for the far wall.
+#[test]
+fn one_side_frame_section_without_a_far_wall_leaves_widths_nan() {
+    let case = accuracy::case_of(Species::Cattle, Trunk::Loft, 31_001, 3);
+    let o = accuracy::run(&case, Mode::Frame, &MeasureParams::default()).expect("the chain runs");
+    let m = o.measured.as_ref().expect("measured");
+    assert!(m.chest_width_m.is_nan(), "chest width {}", m.chest_width_m);
+    never_silently_wrong(&[o]);
+}
+
 /// Largest relative error of a width or girth measured from one side only (the far
 /// side completed by symmetry or bracketed by seen side walls); above it the value is a
 /// guess and must be NaN instead.

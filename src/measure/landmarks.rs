@@ -52,6 +52,11 @@ const CAP: f64 = 0.05;
 /// Half length along the axis of the patch a top is fitted in, leg bases.
 const PATCH: f64 = 0.1;
 
+/// A top's patch is centred again on its fitted top at most this many times, until the
+/// top moves less than [`RECENTRE_STILL`] of the patch's half length.
+const RECENTRE_ROUNDS: usize = 4;
+const RECENTRE_STILL: f64 = 0.05;
+
 /// The rump section keeps the points this fraction of the way from the trunk's underside
 /// up to the hips, and above (the legs join below).
 const RUMP_CUT: f64 = 0.3;
@@ -101,6 +106,13 @@ fn side_extremes(section: &[[f64; 2]], cap: f64) -> Option<(f64, f64)> {
         return None;
     }
     let (t_lo, t_hi) = (-lo[1], hi[1]);
+    // The wall's vertex lies at the seen points, not beyond them: a parabola through
+    // two separate stretches of the outline (the top's and the underside's ends, with
+    // no wall seen between) can bulge far past both.
+    let t = || section.iter().map(|p| p[0]);
+    if t_hi > kth_largest(t(), 2) + cap || t_lo < kth_smallest(t(), 2) - cap {
+        return None;
+    }
     let z = || section.iter().map(|p| p[1]);
     let (bottom, top) = (kth_smallest(z(), 2), kth_largest(z(), 2));
     let below = top - SIDE_BELOW_TOP * (top - bottom);
@@ -423,19 +435,36 @@ pub fn measure_points(
     }
 
     // 5. Withers, hips, back: the raw top of each window locates it, a quadric fitted
-    // to the top cap about it gives the height.
+    // to the top cap about it gives the height. A local patch is centred again on the
+    // fitted top until it stays (on a flat top the raw highest point is anywhere on it,
+    // and a patch off-centre on a curved crest tilts the quadric's vertex towards its
+    // middle): the hips' place decides where the rump section is cut.
     let cap = CAP * height;
     let patch_half = PATCH * base;
     let in_s = |a: f64, b: f64| move |p: &Sz| p[0] >= a && p[0] <= b;
+    let fit_in = |a: f64, b: f64| {
+        let patch: Vec<Sz> = body.iter().filter(|p| in_s(a, b)(p)).copied().collect();
+        cap_top(&patch, cap)
+    };
     let top = |a: f64, b: f64, local: bool| -> Option<(Sz, usize)> {
         let raw = kth_largest_by(&body, in_s(a, b), |p| p[2], 2).map(|i| body[i])?;
-        let (a, b) = if local {
-            ((raw[0] - patch_half).max(a), (raw[0] + patch_half).min(b))
-        } else {
-            (a, b)
-        };
-        let patch: Vec<Sz> = body.iter().filter(|p| in_s(a, b)(p)).copied().collect();
-        cap_top(&patch, cap).or(Some((raw, 1)))
+        if !local {
+            return fit_in(a, b).or(Some((raw, 1)));
+        }
+        let mut centre = raw[0];
+        let mut fit = None;
+        for _ in 0..RECENTRE_ROUNDS {
+            let Some(f) = fit_in((centre - patch_half).max(a), (centre + patch_half).min(b)) else {
+                break;
+            };
+            let moved = (f.0[0] - centre).abs();
+            centre = f.0[0];
+            fit = Some(f);
+            if moved < RECENTRE_STILL * patch_half {
+                break;
+            }
+        }
+        fit.or(Some((raw, 1)))
     };
     let ww = params.withers_window;
     let hw = params.hip_window;
