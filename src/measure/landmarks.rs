@@ -446,14 +446,16 @@ pub fn measure_points(
         let patch: Vec<Sz> = body.iter().filter(|p| in_s(a, b)(p)).copied().collect();
         cap_top(&patch, cap)
     };
-    let top = |a: f64, b: f64, local: bool| -> Option<(Sz, usize)> {
+    // `rounds` 0: the quadric over the whole window; else over a patch about the raw
+    // top, centred again on the fitted top up to `rounds - 1` times.
+    let top = |a: f64, b: f64, rounds: usize| -> Option<(Sz, usize)> {
         let raw = kth_largest_by(&body, in_s(a, b), |p| p[2], 2).map(|i| body[i])?;
-        if !local {
+        if rounds == 0 {
             return fit_in(a, b).or(Some((raw, 1)));
         }
         let mut centre = raw[0];
         let mut fit = None;
-        for _ in 0..RECENTRE_ROUNDS {
+        for _ in 0..rounds {
             let Some(f) = fit_in((centre - patch_half).max(a), (centre + patch_half).min(b)) else {
                 break;
             };
@@ -468,21 +470,24 @@ pub fn measure_points(
     };
     let ww = params.withers_window;
     let hw = params.hip_window;
+    // The withers' patch stays about the raw top: ahead of it the neck rises, and a
+    // patch following its fit climbs onto it (a lamb's withers came out 29 mm forward
+    // and 7 mm high). The hips' is centred again: the rump falls away behind them.
     let withers = top(
         front.centre() + ww[0] * base,
         front.centre() + ww[1] * base,
-        true,
+        1,
     );
     let hip = top(
         hind.centre() + hw[0] * base,
         hind.centre() + hw[1] * base,
-        true,
+        RECENTRE_ROUNDS,
     );
     let back = match (&withers, &hip) {
         (Some((w, _)), Some((h, _))) => {
             let mid = 0.5 * (w[0] + h[0]);
             let half = params.back_window * (w[0] - h[0]).abs();
-            top(mid - half, mid + half, false)
+            top(mid - half, mid + half, 0)
         }
         _ => None,
     };
