@@ -88,7 +88,9 @@ fn the_rig_measures_the_loft_trunk_family_within_budget() {
             // floor's ellipse (it would reach too far below the seen points), NaN.
             ("chest_depth", 0.01, 3),
             ("chest_width", 0.015, 1),
-            ("rump_width", 0.01, 2),
+            // 0.58 %; 0.86 % with the hips' patch left about the raw top (the rump
+            // section cut where a flat rump's highest point happened to lie).
+            ("rump_width", 0.007, 2),
             ("body_length", 0.01, 1),
             ("heart_girth", 0.01, 1),
         ],
