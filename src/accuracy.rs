@@ -848,13 +848,41 @@ pub struct RigOutcome {
     pub surface: SurfaceStats,
     pub surface_known: SurfaceStats,
     pub surface_given: SurfaceStats,
-    /// Per camera after the first: the pose error left after refinement (m, degrees:
-    /// `correction * error` against the identity), or why the view was left out.
-    pub residuals: Vec<Result<(f64, f64), String>>,
-    /// Per camera after the first: the error it started from (m, degrees).
-    pub errors: Vec<(f64, f64)>,
+    /// Per camera after the first: the pose error left after refinement
+    /// (`correction * error` against the identity), or why the view was left out.
+    pub residuals: Vec<Result<PoseResidual, String>>,
+    /// Per camera after the first: the error it started from.
+    pub errors: Vec<PoseResidual>,
     /// Time of the refinement alone, milliseconds.
     pub refine_ms: f64,
+}
+
+/// A view's pose error: its size, and where it puts the animal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseResidual {
+    /// Translation (m) and rotation angle (degrees) of the error.
+    pub translation_m: f64,
+    pub angle_deg: f64,
+    /// How far the error moves the animal's centre (the centroid of its points by the
+    /// true poses), along the barn's x (the race), y (across it) and z (up), metres.
+    pub at_animal_m: [f64; 3],
+    /// The error's rotation vector in the barn's axes, degrees: x roll about the race,
+    /// y pitch, z yaw about the vertical.
+    pub turn_deg: [f64; 3],
+}
+
+impl PoseResidual {
+    /// The error `e` (barn frame) of a view whose animal is centred at `centre`.
+    pub fn of(e: &nalgebra::Isometry3<f64>, centre: &nalgebra::Point3<f64>) -> PoseResidual {
+        let moved = e * centre - centre;
+        let turn = e.rotation.scaled_axis().map(f64::to_degrees);
+        PoseResidual {
+            translation_m: e.translation.vector.norm(),
+            angle_deg: e.rotation.angle().to_degrees(),
+            at_animal_m: [moved.x, moved.y, moved.z],
+            turn_deg: [turn.x, turn.y, turn.z],
+        }
+    }
 }
 
 /// The animal cluster of a barn-frame rig merge (the ground constrained to the barn's
@@ -898,7 +926,6 @@ pub fn run_rig_refined(
     let sensor = range.sensor();
     let mut known: Vec<Vec<[f32; 3]>> = Vec::new();
     let mut given: Vec<Vec<[f32; 3]>> = Vec::new();
-    let mut errors = Vec::new();
     let mut drawn = Vec::new();
     for (k, pose) in poses.iter().enumerate() {
         let filtered = camera_view(&renderer, &scene, &sensor, case, range, k, pose)?;
@@ -908,9 +935,6 @@ pub fn run_rig_refined(
         } else {
             error.draw(case, k)
         };
-        if k > 0 {
-            errors.push((e.translation.vector.norm(), e.rotation.angle().to_degrees()));
-        }
         drawn.push(e);
         given.push(
             in_barn
@@ -928,24 +952,37 @@ pub fn run_rig_refined(
     let (merged, corrections) = refine_views(&given, &IcpParams::default(), Some((0.05, 3.0)))
         .map_err(|e| e.to_string())?;
     let refine_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let residuals = corrections
-        .iter()
-        .zip(drawn.iter().skip(1))
-        .map(|(c, e)| match c {
-            Ok(c) => {
-                let r = c * e;
-                Ok((r.translation.vector.norm(), r.rotation.angle().to_degrees()))
-            }
-            Err(why) => Err(why.to_string()),
-        })
-        .collect();
     let stats_of = |points: Vec<[f32; 3]>| -> Result<(Vec<[f32; 3]>, SurfaceStats), String> {
         let animal = rig_animal(points)?;
         let s = surface_distance_stats(&animal, &shapes).ok_or("the animal cluster is empty")?;
         Ok((animal, s))
     };
+    let (known_animal, surface_known) = stats_of(known.concat())?;
+    let centre = {
+        let n = known_animal.len().max(1) as f64;
+        let sum = known_animal.iter().fold([0.0; 3], |a, p| {
+            [
+                a[0] + f64::from(p[0]),
+                a[1] + f64::from(p[1]),
+                a[2] + f64::from(p[2]),
+            ]
+        });
+        Point3::new(sum[0] / n, sum[1] / n, sum[2] / n)
+    };
+    let errors = drawn
+        .iter()
+        .skip(1)
+        .map(|e| PoseResidual::of(e, &centre))
+        .collect();
+    let residuals = corrections
+        .iter()
+        .zip(drawn.iter().skip(1))
+        .map(|(c, e)| match c {
+            Ok(c) => Ok(PoseResidual::of(&(c * e), &centre)),
+            Err(why) => Err(why.to_string()),
+        })
+        .collect();
     let (animal, surface) = stats_of(merged)?;
-    let (_, surface_known) = stats_of(known.concat())?;
     let (_, surface_given) = stats_of(given.concat())?;
     let t0 = Instant::now();
     let measured = measure(&animal, case.species, params).map_err(|e| e.to_string());

@@ -332,6 +332,21 @@ fn main() -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// A pose error, and how it moves and turns the animal (barn axes: x along the race).
+fn pose_error(r: &accuracy::PoseResidual) -> String {
+    format!(
+        "{:.1} mm {:.3} deg (animal moved x {:+.1} y {:+.1} z {:+.1} mm, roll {:+.2} pitch {:+.2} yaw {:+.2} deg)",
+        r.translation_m * 1e3,
+        r.angle_deg,
+        r.at_animal_m[0] * 1e3,
+        r.at_animal_m[1] * 1e3,
+        r.at_animal_m[2] * 1e3,
+        r.turn_deg[0],
+        r.turn_deg[1],
+        r.turn_deg[2]
+    )
+}
+
 /// One rig case: the pose errors before and after refinement, the surface distances.
 fn rig_line(r: &accuracy::RigOutcome) -> String {
     let poses: Vec<String> = r
@@ -339,18 +354,9 @@ fn rig_line(r: &accuracy::RigOutcome) -> String {
         .iter()
         .zip(&r.residuals)
         .enumerate()
-        .map(|(k, ((m, deg), left))| match left {
-            Ok((lm, ldeg)) => format!(
-                "camera {}: {:.1} mm {deg:.2} deg -> {:.1} mm {ldeg:.3} deg",
-                k + 1,
-                m * 1e3,
-                lm * 1e3
-            ),
-            Err(why) => format!(
-                "camera {}: {:.1} mm {deg:.2} deg, left out ({why})",
-                k + 1,
-                m * 1e3
-            ),
+        .map(|(k, (e, left))| match left {
+            Ok(r) => format!("camera {}: {} -> {}", k + 1, pose_error(e), pose_error(r)),
+            Err(why) => format!("camera {}: {}, left out ({why})", k + 1, pose_error(e)),
         })
         .collect();
     format!(
@@ -370,7 +376,7 @@ fn rig_line(r: &accuracy::RigOutcome) -> String {
 fn print_rig_summary(rigs: &[accuracy::RigOutcome], error: &accuracy::PoseError) {
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let max = |v: &[f64]| v.iter().copied().fold(f64::NAN, f64::max);
-    let left: Vec<(f64, f64)> = rigs
+    let left: Vec<accuracy::PoseResidual> = rigs
         .iter()
         .flat_map(|r| r.residuals.iter().filter_map(|x| x.as_ref().ok().copied()))
         .collect();
@@ -378,8 +384,8 @@ fn print_rig_summary(rigs: &[accuracy::RigOutcome], error: &accuracy::PoseError)
         .iter()
         .flat_map(|r| r.residuals.iter().filter(|x| x.is_err()))
         .count();
-    let lm: Vec<f64> = left.iter().map(|x| x.0 * 1e3).collect();
-    let ld: Vec<f64> = left.iter().map(|x| x.1).collect();
+    let lm: Vec<f64> = left.iter().map(|x| x.translation_m * 1e3).collect();
+    let ld: Vec<f64> = left.iter().map(|x| x.angle_deg).collect();
     println!(
         "
 poses after the first perturbed by {:.1} mm and {:.2} degrees, refined by ICP: left {:.1} mm mean, {:.1} max; {:.3} degrees mean, {:.3} max; {out} views left out",
@@ -390,6 +396,34 @@ poses after the first perturbed by {:.1} mm and {:.2} degrees, refined by ICP: l
         mean(&ld),
         max(&ld)
     );
+    // The same views' errors as drawn, to compare direction by direction.
+    let refined: Vec<accuracy::PoseResidual> = rigs
+        .iter()
+        .flat_map(|r| {
+            r.errors
+                .iter()
+                .zip(&r.residuals)
+                .filter(|(_, x)| x.is_ok())
+                .map(|(e, _)| *e)
+        })
+        .collect();
+    println!("\nwhere the error is, mean absolute over the {} views refined (barn axes, x along the race; the animal's centre moved, and turned about it):", left.len());
+    println!("| poses | x mm | y mm | z mm | roll deg | pitch deg | yaw deg |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    for (name, set) in [("as given", &refined), ("refined", &left)] {
+        let m = |f: &dyn Fn(&accuracy::PoseResidual) -> f64| {
+            mean(&set.iter().map(|r| f(r).abs()).collect::<Vec<_>>())
+        };
+        println!(
+            "| {name} | {:.1} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} |",
+            m(&|r| r.at_animal_m[0] * 1e3),
+            m(&|r| r.at_animal_m[1] * 1e3),
+            m(&|r| r.at_animal_m[2] * 1e3),
+            m(&|r| r.turn_deg[0]),
+            m(&|r| r.turn_deg[1]),
+            m(&|r| r.turn_deg[2])
+        );
+    }
     println!(
         "
 merged animal to the true surface (mm, over {} animals)",
