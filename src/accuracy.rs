@@ -1006,3 +1006,27 @@ pub fn run_rig_refined(
         refine_ms,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::PoseResidual;
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+    #[test]
+    fn a_pose_error_is_told_by_where_it_moves_and_turns_the_animal() {
+        // A 2 degree yaw about the barn origin and a 1 cm shift along x, the animal's
+        // centre 1 m ahead of the origin along x: it moves along x by the shift and
+        // sideways (y) by the yaw's lever.
+        let yaw = 2f64.to_radians();
+        let e = Isometry3::from_parts(
+            Translation3::new(0.01, 0.0, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        let r = PoseResidual::of(&e, &Point3::new(1.0, 0.0, 0.8));
+        assert!((r.at_animal_m[0] - (0.01 + yaw.cos() - 1.0)).abs() < 1e-12);
+        assert!((r.at_animal_m[1] - yaw.sin()).abs() < 1e-12);
+        assert!(r.at_animal_m[2].abs() < 1e-12);
+        assert!((r.turn_deg[2] - 2.0).abs() < 1e-9 && r.turn_deg[0].abs() < 1e-12);
+        assert!((r.angle_deg - 2.0).abs() < 1e-9 && (r.translation_m - 0.01).abs() < 1e-12);
+    }
+}
