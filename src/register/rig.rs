@@ -263,6 +263,18 @@ pub const JOINT_ROUNDS: usize = 6;
 /// A joint round that moves no view by more than this (m, and degrees) ends it.
 const JOINT_STILL: (f64, f64) = (1e-4, 0.005);
 
+/// Share of the largest correspondence distance the refinement pairs points within: the
+/// first pass tries it first (then the largest, for a view posed too far off), the
+/// joint rounds use only it. Within the largest (5 cm by default), each side camera's
+/// half of an end pairs with the other camera's half (the left of the rump with the
+/// right) and pulls the views along the body, a slide along the race that no other
+/// surface holds: along the race 14 mm and 0.6 degree of yaw were left on average,
+/// against 5 mm and 0.2 degree with the share (`accuracy --mode rig --cattle 10
+/// --sheep 5 --seed 9001 --pose-error 0.015,1`). A smaller share pairs too few of the
+/// noisy points of unfiltered views (0.4: `scan --refine`'s raw rig views 0.18 degree
+/// off, against 0.1).
+pub const FINE_DISTANCE_SHARE: f64 = 0.5;
+
 /// The floor: a RANSAC plane (this threshold, m) holding at least this share of the
 /// reference view's points; another view's floor is the plane within
 /// [`FLOOR_MAX_TILT_DEG`] and [`FLOOR_MAX_OFFSET_M`] of it (the poses are near).
@@ -432,10 +444,12 @@ fn floor_alignment(floor: &Floor, reference: &Floor) -> Isometry3<f64> {
 /// floor normal, a shift across it) is refined by ICP on the points off the floor, a
 /// view without a floor by ICP in all six directions. A first pass registers each view
 /// onto the views registered before it, asking half of `min_fitness` of the partial
-/// overlap (one that does not register is tried again after the others); then every view is registered again, in turn, onto all the
-/// others as they now lie, until a round moves none of them (multiway refinement: a
-/// view that overlaps the reference only a little is held by the views it does
-/// overlap). Every ICP step moves only in the directions its correspondences constrain
+/// overlap, its points paired within [`FINE_DISTANCE_SHARE`] of `icp`'s largest
+/// correspondence distance, or within the whole of it when that fails (one that does
+/// not register is tried again after the others); then every view is registered
+/// again, in turn, onto all the others as they now lie, pairs within the share, until
+/// a round moves none of them (multiway refinement: a view that overlaps the reference
+/// only a little is held by the views it does overlap). Every ICP step moves only in the directions its correspondences constrain
 /// ([`super::register_observable`] with [`MIN_EIGEN_RATIO`]), so a weakly seen slide
 /// keeps the given pose. A view whose first registration fails, or whose correction
 /// exceeds `max_correction` (translation m, rotation degrees), is left out. Returns the
@@ -520,6 +534,14 @@ pub fn refine_views(
         min_fitness: icp.min_fitness * FIRST_PASS_FITNESS_SHARE,
         ..icp.clone()
     };
+    let fine = IcpParams {
+        max_correspondence_distance_m: icp.max_correspondence_distance_m * FINE_DISTANCE_SHARE,
+        ..icp.clone()
+    };
+    let fine_first = IcpParams {
+        max_correspondence_distance_m: fine.max_correspondence_distance_m,
+        ..first_pass.clone()
+    };
     let register_onto = |k: usize,
                          target: Vec<[f32; 3]>,
                          guess: &Isometry3<f64>,
@@ -571,7 +593,9 @@ pub fn refine_views(
                 continue;
             }
             let target = union(&state, &|j| placed[j]);
-            state[k] = match register_onto(k, target, &start[k], &first_pass) {
+            let first = register_onto(k, target.clone(), &start[k], &fine_first)
+                .or_else(|_| register_onto(k, target, &start[k], &first_pass));
+            state[k] = match first {
                 Ok(c) if exceeds(&c) => Err(too_large(&c, 0)),
                 other => other,
             };
@@ -584,13 +608,15 @@ pub fn refine_views(
             break;
         }
     }
+    // The joint rounds at the fine distance only: at the first pass's, each side
+    // camera's half of an end pairs with the other's and the views slide along it.
     for _ in 0..JOINT_ROUNDS {
         let mut largest = (0.0f64, 0.0f64);
         for k in 1..finite.len() {
             let Ok(current) = state[k] else { continue };
             let target = union(&state, &|j| j != k);
             // A step that fails or goes too far is not taken: the view keeps its pose.
-            if let Ok(next) = register_onto(k, target, &current, icp) {
+            if let Ok(next) = register_onto(k, target, &current, &fine) {
                 if exceeds(&next) {
                     continue;
                 }
