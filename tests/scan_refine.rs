@@ -226,3 +226,44 @@ fn refined_poses_measure_as_the_true_ones() -> Result<()> {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--refine-distance"));
     Ok(())
 }
+
+/// The accuracy rig's filtered views (each side camera sees its own half of both ends)
+/// with every pose after the first perturbed by 1.5 cm and 1 degree: refined, the
+/// views do not slide along the race. Pairing within the whole 5 cm, each camera's half
+/// of an end paired with the other's and pulled the views along the body (9.8 mm and
+/// 0.26 degree of yaw left on these animals, one view left out, against 3.0 mm and
+/// 0.17 degree, none left out, with half of it).
+#[test]
+fn rig_views_refined_do_not_slide_along_the_race() {
+    use livestock_perception::accuracy::{self, PoseError};
+    use livestock_perception::camera::barn::Trunk;
+    use livestock_perception::measure::MeasureParams;
+    let (mut along, mut yaw, mut out, mut n) = (0.0, 0.0, 0, 0);
+    for i in 0..6 {
+        let case = accuracy::case_of(Species::Cattle, Trunk::Ellipsoids, 60_601, i);
+        let r = accuracy::run_rig_refined(
+            &case,
+            &PoseError::default(),
+            &MeasureParams::default(),
+            &Default::default(),
+        )
+        .expect("the rig runs");
+        for left in &r.residuals {
+            match left {
+                Ok(p) => {
+                    along += p.at_animal_m[0].abs();
+                    yaw += p.turn_deg[2].abs();
+                    n += 1;
+                }
+                Err(_) => out += 1,
+            }
+        }
+    }
+    let (along, yaw) = (along / n as f64, yaw / n as f64);
+    eprintln!("{n} views refined, {out} left out: along the race {:.1} mm, yaw {yaw:.3} degrees (mean absolute)", along * 1e3);
+    assert!(out <= 1, "{out} views left out");
+    assert!(
+        along < 0.006 && yaw < 0.22,
+        "along {along} m, yaw {yaw} degrees"
+    );
+}
