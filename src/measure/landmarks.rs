@@ -52,8 +52,9 @@ const CAP: f64 = 0.05;
 /// Half length along the axis of the patch a top is fitted in, leg bases.
 const PATCH: f64 = 0.1;
 
-/// A top's patch is centred again on its fitted top at most this many times, until the
-/// top moves less than [`RECENTRE_STILL`] of the patch's half length.
+/// The hips' patch is fitted at most this many times, each centred on the top the one
+/// before fitted, until the top moves less than [`RECENTRE_STILL`] of the patch's half
+/// length.
 const RECENTRE_ROUNDS: usize = 4;
 const RECENTRE_STILL: f64 = 0.05;
 

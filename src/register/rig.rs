@@ -449,7 +449,8 @@ fn floor_alignment(floor: &Floor, reference: &Floor) -> Isometry3<f64> {
 /// not register is tried again after the others); then every view is registered
 /// again, in turn, onto all the others as they now lie, pairs within the share, until
 /// a round moves none of them (multiway refinement: a view that overlaps the reference
-/// only a little is held by the views it does overlap). Every ICP step moves only in the directions its correspondences constrain
+/// only a little is held by the views it does overlap). Every ICP step moves only in
+/// the directions its correspondences constrain
 /// ([`super::register_observable`] with [`MIN_EIGEN_RATIO`]), so a weakly seen slide
 /// keeps the given pose. A view whose first registration fails, or whose correction
 /// exceeds `max_correction` (translation m, rotation degrees), is left out. Returns the
