@@ -397,7 +397,7 @@ poses after the first perturbed by {:.1} mm and {:.2} degrees, refined by ICP: l
         max(&ld)
     );
     // The same views' errors as drawn, to compare direction by direction.
-    let refined: Vec<accuracy::PoseResidual> = rigs
+    let given: Vec<accuracy::PoseResidual> = rigs
         .iter()
         .flat_map(|r| {
             r.errors
@@ -410,7 +410,7 @@ poses after the first perturbed by {:.1} mm and {:.2} degrees, refined by ICP: l
     println!("\nwhere the error is, mean absolute over the {} views refined (barn axes, x along the race; the animal's centre moved, and turned about it):", left.len());
     println!("| poses | x mm | y mm | z mm | roll deg | pitch deg | yaw deg |");
     println!("|---|---:|---:|---:|---:|---:|---:|");
-    for (name, set) in [("as given", &refined), ("refined", &left)] {
+    for (name, set) in [("as given", &given), ("refined", &left)] {
         let m = |f: &dyn Fn(&accuracy::PoseResidual) -> f64| {
             mean(&set.iter().map(|r| f(r).abs()).collect::<Vec<_>>())
         };
