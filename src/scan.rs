@@ -56,7 +56,7 @@
 //! clouds in random frames (z down among them) against the simulator's floor; the
 //! errors. `scan_bench` times the chain on a 340k-point text scan.
 
-use crate::classify::pick::{default_classifier, pick_among, Pick};
+use crate::classify::pick::{fused_classifier, pick_among, Pick};
 use crate::cloud::Cloud;
 use crate::filter::{statistical_outlier, voxel_grid, FilterError, StatisticalParams, VoxelParams};
 use crate::geometry::quantile;
@@ -1248,7 +1248,7 @@ fn classified_animal(
                 .collect()
         })
         .collect();
-    let classifier = default_classifier().map_err(ScanError::Classify)?;
+    let classifier = fused_classifier().map_err(ScanError::Classify)?;
     let picked = pick_among(&clouds, to_f32(&ground.apply(eye)), classifier)
         .map_err(|e| ScanError::Classify(e.to_string()))?;
     let Some((k, decision)) = picked else {

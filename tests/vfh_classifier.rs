@@ -4,8 +4,9 @@
 
 use livestock_perception::bag::BagReader;
 use livestock_perception::camera::{Species, Trunk};
+use livestock_perception::classify::boost::Model;
 use livestock_perception::classify::scenes::{draw, simulate, SimFrame};
-use livestock_perception::classify::{Classifier, ClassifierParams, Library};
+use livestock_perception::classify::{model_feature_names, Classifier, ClassifierParams, Library};
 use livestock_perception::cloud::Cloud;
 use livestock_perception::io::write_cloud;
 use livestock_perception::msg::Detection3DArray;
@@ -164,6 +165,90 @@ fn held_out_scenes_pick_the_animal() {
     assert!(right >= n - 1, "{right} of {n} frames right");
 }
 
+/// A model that gives every cluster the same probability `p` of being the animal.
+fn constant_model(p: f64) -> Model {
+    let names = model_feature_names();
+    let mut text = format!(
+        "format livestock_perception/boosted_trees\nversion 1\nfeatures {}\n",
+        names.len()
+    );
+    for n in &names {
+        text.push_str(&format!("feature {n}\n"));
+    }
+    text.push_str(&format!("base {}\ntrees 0\n", (p / (1.0 - p)).ln()));
+    Model::from_text(&text).expect("a valid model")
+}
+
+#[test]
+fn the_animal_model_overrides_and_vetoes_the_votes() {
+    let f = scene(Species::Cattle, 4);
+    let accepted = |c: &Classifier| -> Vec<u32> {
+        c.classify(&f.clusters, f.viewpoint)
+            .expect("classifies")
+            .iter()
+            .filter(|d| d.accepted)
+            .map(|d| d.label)
+            .collect()
+    };
+    let animal = f
+        .truth
+        .iter()
+        .find(|t| t.class == "animal")
+        .expect("an animal")
+        .label;
+    let votes_only = ClassifierParams {
+        model_file: "none".into(),
+        ..ClassifierParams::default()
+    };
+    let mut c = Classifier::new(votes_only.clone()).expect("loads");
+    assert!(c.model().is_none());
+    assert_eq!(
+        accepted(&c),
+        vec![animal],
+        "the votes alone pick the animal"
+    );
+    // As likely as anything else: the votes' choice stands.
+    c.set_model(Some(constant_model(0.9))).expect("fits");
+    assert_eq!(accepted(&c), vec![animal]);
+    // Unlikely by the model: the votes' choice stands (`model_reject` is off by
+    // default), and is rejected under a `model_reject` above the model's probability.
+    c.set_model(Some(constant_model(0.001))).expect("fits");
+    assert_eq!(accepted(&c), vec![animal]);
+    let mut vetoing = Classifier::new(ClassifierParams {
+        model_reject: 0.01,
+        ..votes_only.clone()
+    })
+    .expect("loads");
+    vetoing
+        .set_model(Some(constant_model(0.001)))
+        .expect("fits");
+    assert_eq!(accepted(&vetoing), Vec::<u32>::new());
+    // No candidate by the votes (every one of 9 neighbours would have to be an animal
+    // within a distance of 1): the model's likeliest is accepted when it reaches
+    // model_min, never otherwise.
+    let mut strict = Classifier::new(ClassifierParams {
+        max_distance: 1.0,
+        ..votes_only
+    })
+    .expect("loads");
+    assert_eq!(accepted(&strict), Vec::<u32>::new());
+    strict.set_model(Some(constant_model(0.9))).expect("fits");
+    assert_eq!(accepted(&strict).len(), 1);
+    strict.set_model(Some(constant_model(0.2))).expect("fits");
+    assert_eq!(accepted(&strict), Vec::<u32>::new());
+    // The shipped model is loaded by default, and picks the animal here too.
+    let shipped = Classifier::new(ClassifierParams::default()).expect("loads");
+    assert_eq!(shipped.model().map(|m| m.len()), Some(100));
+    assert_eq!(accepted(&shipped), vec![animal]);
+    // A model of other features is refused, naming the file.
+    let other = Model::from_text(
+        "format livestock_perception/boosted_trees\nversion 1\nfeatures 1\nfeature x\nbase 0\ntrees 0\n",
+    )
+    .expect("parses");
+    let e = c.set_model(Some(other)).expect_err("refused").to_string();
+    assert!(e.contains("features"), "{e}");
+}
+
 #[test]
 fn bad_parameters_exit_non_zero_naming_them() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -180,6 +265,9 @@ fn bad_parameters_exit_non_zero_naming_them() {
         ("min_votes", "0"),
         ("min_votes", "10"),
         ("standing_bonus", "-1"),
+        ("model_file", "/nonexistent/model.txt"),
+        ("model_min", "1.5"),
+        ("model_reject", "-0.1"),
     ] {
         let out = run(
             NODE,
@@ -230,6 +318,7 @@ fn the_library_tool_builds_describes_and_prints_signatures() {
     let cow = dir.path().join("cow.pcd");
     write_cloud(&cow, &pick("animal")).expect("writes");
     let lib = dir.path().join("lib.txt");
+    let model = dir.path().join("model.txt");
     let out = run(
         TOOL,
         &[
@@ -238,9 +327,19 @@ fn the_library_tool_builds_describes_and_prints_signatures() {
             s(&lib),
             &format!("cattle/animal={}", s(&cow)),
             &format!("-/bunny={}", s(&bun0)),
+            "--model",
+            s(&model),
         ],
     );
     assert!(out.status.success(), "{}", text(&out));
+    // Two clusters are too few for a split: the model is the animals' share alone.
+    let m = Model::from_text(&std::fs::read_to_string(&model).expect("reads")).expect("parses");
+    assert_eq!(m.features(), model_feature_names().as_slice());
+    assert!(
+        (m.probability(&[]) - 0.5).abs() < 1e-9,
+        "{}",
+        m.probability(&[])
+    );
     let out = run(TOOL, &["info", s(&lib)]);
     assert!(out.status.success(), "{}", text(&out));
     let info = text(&out);

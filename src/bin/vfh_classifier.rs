@@ -10,7 +10,7 @@
 //! animal.mcap`. See `livestock_perception::classify` for the method and the library.
 
 use livestock_perception::classify::classifier::param_specs;
-use livestock_perception::classify::{Classifier, ClassifierParams, Decision};
+use livestock_perception::classify::{Classifier, ClassifierParams, ClassifyError, Decision};
 use livestock_perception::cloud::Cloud;
 use livestock_perception::msg::{
     BoundingBox3D, Detection3D, Detection3DArray, Header, ObjectHypothesis,
@@ -106,10 +106,16 @@ impl Processor for VfhClassifier {
 
 fn build(p: &Params) -> Result<VfhClassifier, ParamError> {
     let params = ClassifierParams::from_params(p)?;
-    let classifier = Classifier::new(params).map_err(|e| ParamError::Invalid {
-        name: "library_file".into(),
-        reason: format!("must name a readable VFH library ({e})"),
-        value: p.string("library_file").unwrap_or_default().to_string(),
+    let classifier = Classifier::new(params).map_err(|e| {
+        let (name, what) = match e {
+            ClassifyError::Model { .. } => ("model_file", "an animal model"),
+            _ => ("library_file", "a VFH library"),
+        };
+        ParamError::Invalid {
+            name: name.into(),
+            reason: format!("must name a readable {what} ({e})"),
+            value: p.string(name).unwrap_or_default().to_string(),
+        }
     })?;
     Ok(VfhClassifier { classifier })
 }

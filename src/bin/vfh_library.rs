@@ -7,9 +7,11 @@ use livestock_perception::bag::BagReader;
 use livestock_perception::camera::loft::dairy_cow_dims;
 use livestock_perception::camera::mesh_animal::MeshAnimal;
 use livestock_perception::camera::{Species, Trunk};
+use livestock_perception::classify::boost::{BoostParams, Model};
 use livestock_perception::classify::classifier::{sampled_signature, shape_features, silhouette};
 use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
+use livestock_perception::classify::{cluster_model_features, model_feature_names};
 use livestock_perception::classify::{
     signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, Vfh, VfhParams,
 };
@@ -34,16 +36,18 @@ const DEFAULT_MESH: &str = "tests/data/animals/dairy_cow.ply";
 
 const USAGE: &str = "\
 usage:
-  vfh_library build -o LIB [--sim [--scenes N] [--seed S]] [--normal-radius R]
+  vfh_library build -o LIB [--model MODEL] [--sim [--scenes N] [--seed S]] [--normal-radius R]
                     [--viewpoint x,y,z] [SPECIES/CLASS=PATH ...]
   vfh_library info LIB
   vfh_library signature CLOUD [--viewpoint x,y,z] [--normal-radius R]
-  vfh_library confusion [--library LIB] [--scenes N] [--seed S] [--search linear|kdtree]
+  vfh_library confusion [--library LIB] [--model MODEL|none] [--model-min P]
+                        [--model-ratio R] [--model-reject P] [--scenes N] [--seed S]
+                        [--search linear|kdtree]
                         [--max-distance D] [--size-weight W] [--sample-points N]
                         [--mesh FILE|none] [--mesh-scenes M] [--min-votes N]
                         [--standing-bonus N] [--solid-fill F] [--behind-m M]
   vfh_library dump -o FILE.tsv [--scenes N] [--mesh-scenes M] [--seed S] [--mesh FILE|none]
-                   [--neighbours K] [--library LIB]
+                   [--neighbours K] [--library LIB] [--model MODEL|none]
   vfh_library bench [--library LIB] [--queries N]
 
 build     makes a library file (format: livestock_perception/vfh_library version 2, see
@@ -57,7 +61,11 @@ build     makes a library file (format: livestock_perception/vfh_library version
           SPECIES is cattle, sheep or - (not an animal); CLASS is animal or what the
           cluster is. Clusters from files are seen from --viewpoint (default 0,0,0: the
           origin of their frame, as PCL assumes).
-          The shipped library: vfh_library build --sim -o models/vfh_library.txt
+          --model MODEL: also trains the animal model (boosted trees, format
+          livestock_perception/boosted_trees version 1, see the classify::boost docs)
+          on the same clusters, animal against everything else, and writes it to MODEL.
+          The shipped library and model: vfh_library build --sim
+          -o models/vfh_library.txt --model models/vfh_model.txt
 info      format, version, normal radius, entries by class and species.
 signature prints the 308 values of a cloud's VFH (PCL's VFHSignature308, PCL's
           defaults), with the normals in its normal_x/normal_y/normal_z fields as PCL
@@ -185,8 +193,11 @@ fn species_name(s: Species) -> &'static str {
 }
 
 /// Labelled simulated clusters of `scenes` scenes per species and trunk from `seed`.
-fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<Vec<Entry>> {
+/// The library entries of the simulated scenes, and the animal model's training samples
+/// (features, is the animal) of the same clusters.
+fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<(Vec<Entry>, Vec<Sample>)> {
     let mut entries = Vec::new();
+    let mut samples = Vec::new();
     for species in [Species::Cattle, Species::Sheep] {
         for trunk in Trunk::ALL {
             for index in 0..scenes {
@@ -222,6 +233,15 @@ fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<Vec<Entry>> {
                     let Ok(sig) = signature(&points, radius, frame.viewpoint) else {
                         continue;
                     };
+                    samples.push((
+                        cluster_model_features(
+                            &points,
+                            frame.viewpoint,
+                            radius,
+                            ClassifierParams::default().sample_points,
+                        )?,
+                        t.class == ANIMAL,
+                    ));
                     entries.push(Entry {
                         species: t.species.map(|s| species_name(s).to_string()),
                         class: t.class.to_string(),
@@ -239,7 +259,30 @@ fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<Vec<Entry>> {
             }
         }
     }
-    Ok(entries)
+    Ok((entries, samples))
+}
+
+/// One training sample of the animal model: its features and whether it is the animal.
+type Sample = (Vec<f32>, bool);
+
+/// Trains the animal model on `samples` and writes it to `out`.
+fn write_model(out: &str, samples: &[Sample]) -> Result<()> {
+    let t0 = Instant::now();
+    let (x, y): (Vec<Vec<f32>>, Vec<bool>) = samples.iter().cloned().unzip();
+    let params = BoostParams::default();
+    let model = Model::train(&model_feature_names(), &x, &y, &params)
+        .with_context(|| format!("training the animal model for {out}"))?;
+    std::fs::write(out, model.to_text()).with_context(|| format!("writing {out}"))?;
+    println!(
+        "model {out}: {} trees of depth {} over {} features, trained on {} clusters ({} animals) in {:.1} s",
+        model.len(),
+        params.depth,
+        model.features().len(),
+        x.len(),
+        y.iter().filter(|a| **a).count(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 /// The clusters of one `SPECIES/CLASS=PATH` input.
@@ -278,7 +321,14 @@ fn file_clusters(path: &Path) -> Result<Vec<Vec<[f32; 3]>>> {
 fn build_cmd(args: &[String]) -> Result<()> {
     let a = parse(
         args,
-        &["-o", "--scenes", "--seed", "--normal-radius", "--viewpoint"],
+        &[
+            "-o",
+            "--model",
+            "--scenes",
+            "--seed",
+            "--normal-radius",
+            "--viewpoint",
+        ],
         &["--sim"],
     )?;
     let out = a.flags.get("-o").context("build needs -o LIB")?;
@@ -288,6 +338,7 @@ fn build_cmd(args: &[String]) -> Result<()> {
         None => [0.0; 3],
     };
     let mut entries = Vec::new();
+    let mut samples = Vec::new();
     if a.switches.iter().any(|s| s == "--sim") {
         let scenes: u64 = a.number("--scenes", 100)?;
         let seed: u64 = a.number("--seed", 1)?;
@@ -295,7 +346,9 @@ fn build_cmd(args: &[String]) -> Result<()> {
             bail!("--seed {seed}: seeds from {HELD_OUT_SEED} are held out for `confusion`");
         }
         let t0 = Instant::now();
-        entries.extend(sim_entries(scenes, seed, radius)?);
+        let (e, s) = sim_entries(scenes, seed, radius)?;
+        entries.extend(e);
+        samples.extend(s);
         eprintln!(
             "simulated {} clusters in {:.1} s",
             entries.len(),
@@ -318,6 +371,15 @@ fn build_cmd(args: &[String]) -> Result<()> {
         for (k, points) in file_clusters(Path::new(path))?.iter().enumerate() {
             let sig = signature(points, radius, viewpoint)
                 .with_context(|| format!("{path}: cluster {k}"))?;
+            samples.push((
+                cluster_model_features(
+                    points,
+                    viewpoint,
+                    radius,
+                    ClassifierParams::default().sample_points,
+                )?,
+                class == ANIMAL,
+            ));
             entries.push(Entry {
                 species: (species != "-").then(|| species.to_string()),
                 class: class.to_string(),
@@ -337,6 +399,9 @@ fn build_cmd(args: &[String]) -> Result<()> {
     let lib = Library::new(radius, entries)?;
     std::fs::write(out, lib.to_text()).with_context(|| format!("writing {out}"))?;
     print_info(&lib, out);
+    if let Some(model) = a.flags.get("--model") {
+        write_model(model, &samples)?;
+    }
     Ok(())
 }
 
@@ -388,6 +453,9 @@ fn classifier(a: &Args) -> Result<Classifier> {
     if let Some(l) = a.flags.get("--library") {
         params.library_file = l.clone();
     }
+    if let Some(m) = a.flags.get("--model") {
+        params.model_file = m.clone();
+    }
     if let Some(s) = a.flags.get("--search") {
         params.search = s.parse::<Search>().map_err(anyhow::Error::msg)?;
     }
@@ -412,6 +480,9 @@ fn classifier(a: &Args) -> Result<Classifier> {
     for (flag, value) in [
         ("--solid-fill", &mut params.solid_fill),
         ("--behind-m", &mut params.behind_m),
+        ("--model-min", &mut params.model_min),
+        ("--model-ratio", &mut params.model_ratio),
+        ("--model-reject", &mut params.model_reject),
     ] {
         if let Some(v) = a.flags.get(flag) {
             let v: f64 = v.parse().with_context(|| format!("{flag}: not a number"))?;
@@ -429,6 +500,10 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         args,
         &[
             "--library",
+            "--model",
+            "--model-min",
+            "--model-ratio",
+            "--model-reject",
             "--scenes",
             "--seed",
             "--search",
@@ -579,7 +654,7 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                         decisions
                             .iter()
                             .map(|dec| format!(
-                                "[{} {} pts: {} -> {} {:.1} votes {}{}{}{}{} fill {:.2} at {:.1} m{}]",
+                                "[{} {} pts: {} -> {} {:.1} votes {}{}{}{}{} fill {:.2} p {:.3} at {:.1} m{}]",
                                 frame.truth[dec.label as usize].class,
                                 dec.points,
                                 dec.class.as_deref().unwrap_or("none"),
@@ -591,6 +666,7 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                                 if dec.solid { " solid" } else { "" },
                                 if dec.behind { " behind" } else { "" },
                                 dec.low_fill,
+                                dec.animal_probability,
                                 dec.range_m,
                                 if dec.accepted { " ACCEPTED" } else { "" }
                             ))
@@ -608,11 +684,22 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
         v
     };
     println!(
-        "held-out scenes: seed {seed}, {scenes} per species and trunk family, library {} ({} entries, simulated from seed(s) {:?}: no overlap), max_distance {}",
+        "held-out scenes: seed {seed}, {scenes} per species and trunk family, library {} ({} entries, simulated from seed(s) {:?}: no overlap), max_distance {}, animal model {}",
         if c.params.library_file.is_empty() { "shipped" } else { &c.params.library_file },
         c.library().len(),
         library_seeds,
-        c.params.max_distance
+        c.params.max_distance,
+        match (c.model(), c.params.model_file.as_str()) {
+            (None, _) => "none".to_string(),
+            (Some(m), file) => format!(
+                "{} ({} trees; min {}, ratio {}, reject {})",
+                if file.is_empty() { "shipped" } else { file },
+                m.len(),
+                c.params.model_min,
+                c.params.model_ratio,
+                c.params.model_reject
+            ),
+        }
     );
     print!("| true class |");
     for v in &verdicts {
@@ -772,6 +859,7 @@ fn dump_cmd(args: &[String]) -> Result<()> {
             "--mesh",
             "--neighbours",
             "--library",
+            "--model",
         ],
         &[],
     )?;

@@ -6,7 +6,14 @@
 //! second animal behind it has its legs hidden) is the animal, of the species most
 //! common among those votes. Everything else is rejected, and a cluster that fails the
 //! cheap shape test ([`Classifier::plausible`]) without a signature.
+//!
+//! An animal model ([`super::boost`] trees over [`model_feature_names`], shipped as
+//! [`DEFAULT_MODEL`]) then has the last word: its likeliest cluster, at least
+//! `model_min` likely, replaces the votes' choice when that one is less than
+//! `model_ratio` as likely (or there is none), and the votes' choice is dropped when the
+//! model gives it under `model_reject`.
 
+use super::boost::{BoostError, Model};
 use super::library::{Library, LibraryError, Neighbour, Scale, ScaleWeights, Search};
 use super::vfh::{vfh, Vfh, VfhError, VfhParams};
 use crate::cloud::Cloud;
@@ -23,6 +30,11 @@ use thiserror::Error;
 /// The library shipped in the repository (`models/vfh_library.txt`), compiled in: what
 /// `library_file: ""` means. Rebuilt by `vfh_library build --sim` (see the README).
 pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
+
+/// The animal model shipped in the repository (`models/vfh_model.txt`, boosted trees over
+/// [`model_feature_names`], trained on the shipped library's scenes), compiled in: what
+/// `model_file: ""` means. Rebuilt with the library (`vfh_library build --sim --model`).
+pub const DEFAULT_MODEL: &str = include_str!("../../models/vfh_model.txt");
 
 /// Classifier parameters.
 ///
@@ -52,6 +64,10 @@ pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 /// | `width_weight` | see [`ScaleWeights::default`] | per metre of difference in the width across it (version 2) |
 /// | `viewpoint` | `[0, 0, 1.2]` | the camera in the clusters' frame (the segmenter's ground frame: `[0, 0, camera height]`) |
 /// | `search` | linear | exact search: `linear` or `kdtree` |
+/// | `model_file` | `""` (the shipped model) | the animal model ([`super::boost`] trees over [`model_feature_names`]); `none`: the neighbours' votes alone decide |
+/// | `model_min` | 0.3 | the model's likeliest cluster, at least this likely an animal, ... |
+/// | `model_ratio` | 0.5 | ... is accepted instead of the neighbours' choice when that one is less than this share as likely (or there is none) |
+/// | `model_reject` | 0 (off) | the neighbours' choice is rejected when the model gives it less than this (and no cluster reaches `model_min`) |
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClassifierParams {
     /// Path of a library file; empty: [`DEFAULT_LIBRARY`].
@@ -103,6 +119,14 @@ pub struct ClassifierParams {
     pub viewpoint: [f64; 3],
     /// Which exact search.
     pub search: Search,
+    /// Path of the animal model; empty: [`DEFAULT_MODEL`]; `none`: no model.
+    pub model_file: String,
+    /// Probability from which the model's likeliest cluster may be accepted.
+    pub model_min: f64,
+    /// Share of that probability under which the neighbours' choice gives way to it.
+    pub model_ratio: f64,
+    /// Probability under which the neighbours' choice is rejected.
+    pub model_reject: f64,
 }
 
 impl Default for ClassifierParams {
@@ -132,6 +156,10 @@ impl Default for ClassifierParams {
             width_weight: f64::from(super::library::WIDTH_WEIGHT),
             viewpoint: [0.0, 0.0, 1.2],
             search: Search::Linear,
+            model_file: String::new(),
+            model_min: 0.3,
+            model_ratio: 0.5,
+            model_reject: 0.0,
         }
     }
 }
@@ -226,6 +254,10 @@ impl ClassifierParams {
             width_weight: weight("width_weight")?,
             viewpoint,
             search,
+            model_file: p.string("model_file")?.to_string(),
+            model_min: weight("model_min")?,
+            model_ratio: weight("model_ratio")?,
+            model_reject: weight("model_reject")?,
         })
     }
 }
@@ -258,12 +290,19 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("width_weight", ParamValue::Double(d.width_weight), "weight of the difference in the cluster's width across its main horizontal axis (per metre) added to the distance (libraries of version 2)"),
         ParamSpec::new("viewpoint", ParamValue::DoubleArray(d.viewpoint.to_vec()), "the camera in the clusters' frame, metres (segmenter ground frame: [0, 0, camera height])"),
         ParamSpec::new("search", ParamValue::String("linear".into()), "exact nearest-neighbour search: linear or kdtree"),
+        ParamSpec::new("model_file", ParamValue::String(d.model_file.clone()), "animal model file (boosted trees, vfh_library build --model); empty: the model shipped with the package; none: the library's votes alone decide"),
+        ParamSpec::new("model_min", ParamValue::Double(d.model_min), "the model's likeliest cluster, at least this likely an animal, is accepted instead of the votes' choice when that one is less than model_ratio as likely (or there is none)"),
+        ParamSpec::new("model_ratio", ParamValue::Double(d.model_ratio), "see model_min"),
+        ParamSpec::new("model_reject", ParamValue::Double(d.model_reject), "the votes' choice is rejected when the model gives it less than this probability of being an animal (and no cluster reaches model_min); 0: never"),
     ];
     with_ranges(specs, &RANGES)
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 21] = [
+pub const RANGES: [(&str, ParamRange); 24] = [
+    ("model_reject", double_range(0.0, 1.0)),
+    ("model_min", double_range(0.0, 1.0)),
+    ("model_ratio", double_range(0.0, 1.0)),
     ("min_votes", int_range(1, 100)),
     ("solid_fill", double_range(0.0, 10.0)),
     ("behind_m", double_range(0.0, 100.0)),
@@ -304,6 +343,14 @@ pub enum ClassifyError {
         /// The file.
         path: String,
         /// The I/O error.
+        reason: String,
+    },
+    /// The animal model could not be read or does not fit.
+    #[error("animal model {path}: {reason}")]
+    Model {
+        /// The file.
+        path: String,
+        /// What is wrong.
         reason: String,
     },
     /// The clusters cloud has no `label` field.
@@ -350,6 +397,9 @@ pub struct Decision {
     pub solid: bool,
     /// True for a candidate behind a nearer, not solid candidate (`behind_m`).
     pub behind: bool,
+    /// The animal model's probability that the cluster is the animal (NaN: no model, or
+    /// the cluster failed the shape test).
+    pub animal_probability: f64,
     /// True for the one accepted cluster of the frame.
     pub accepted: bool,
 }
@@ -360,6 +410,7 @@ pub struct Classifier {
     /// Its parameters.
     pub params: ClassifierParams,
     library: Library,
+    model: Option<Model>,
 }
 
 impl Classifier {
@@ -381,6 +432,21 @@ impl Classifier {
         Classifier::with_library(params, library)
     }
 
+    /// The animal model in use, if any.
+    pub fn model(&self) -> Option<&Model> {
+        self.model.as_ref()
+    }
+
+    /// Replaces the animal model (`None`: the votes alone decide); its features must be
+    /// [`model_feature_names`].
+    pub fn set_model(&mut self, model: Option<Model>) -> Result<(), ClassifyError> {
+        if let Some(m) = &model {
+            check_model("(in memory)", m)?;
+        }
+        self.model = model;
+        Ok(())
+    }
+
     /// A classifier over a library already loaded.
     pub fn with_library(
         params: ClassifierParams,
@@ -395,7 +461,12 @@ impl Classifier {
                     source,
                 })?;
         }
-        Ok(Classifier { params, library })
+        let model = load_model(&params.model_file)?;
+        Ok(Classifier {
+            params,
+            library,
+            model,
+        })
     }
 
     /// The library.
@@ -499,6 +570,7 @@ impl Classifier {
             low_fill: f64::NAN,
             solid: false,
             behind: false,
+            animal_probability: f64::NAN,
             accepted: false,
         };
         (near, decision)
@@ -529,7 +601,7 @@ impl Classifier {
             let shape = shape_features(&points);
             let scale = shape.scale();
             let sampled = cap > 0 && points.len() > cap;
-            let mut d = if points.len() < self.params.min_points || !self.plausible(&shape) {
+            let judged = if points.len() < self.params.min_points || !self.plausible(&shape) {
                 None
             } else {
                 let sig = if sampled {
@@ -538,12 +610,13 @@ impl Classifier {
                     self.signature(&points, viewpoint)
                 };
                 match sig {
-                    Ok(sig) => Some(self.judge(&sig, &scale).1),
+                    Ok(sig) => Some((self.judge(&sig, &scale).1, sig)),
                     Err(ClassifyError::Vfh(VfhError::TooFewPoints { .. })) => None,
                     Err(e) => return Err(e),
                 }
-            }
-            .unwrap_or(Decision {
+            };
+            let ranked_sig = judged.as_ref().map(|(_, sig)| sig.clone());
+            let mut d = judged.map(|(d, _)| d).unwrap_or(Decision {
                 label,
                 points: 0,
                 class: None,
@@ -557,14 +630,19 @@ impl Classifier {
                 low_fill: f64::NAN,
                 solid: false,
                 behind: false,
+                animal_probability: f64::NAN,
                 accepted: false,
             });
             d.label = label;
             d.standing = f64::from(shape.bottom_m) < self.params.standing_m;
             d.points = points.len();
             d.range_m = horizontal_range(&points, viewpoint);
-            let outline = d.candidate.then(|| silhouette(&points, viewpoint));
-            if let Some(o) = &outline {
+            let outline = (d.candidate || (self.model.is_some() && ranked_sig.is_some()))
+                .then(|| silhouette(&points, viewpoint));
+            if let (Some(model), Some(sig), Some(o)) = (&self.model, &ranked_sig, &outline) {
+                d.animal_probability = model.probability(&model_features(&shape, o, sig));
+            }
+            if let (true, Some(o)) = (d.candidate, &outline) {
                 d.low_fill = f64::from(o.low_fill());
                 d.solid = d.standing
                     && self.params.solid_fill > 0.0
@@ -578,9 +656,12 @@ impl Classifier {
         if self.params.behind_m > 0.0 {
             let behind: Vec<bool> = (0..decisions.len())
                 .map(|i| {
-                    let Some(b) = &outlines[i] else { return false };
+                    let (true, Some(b)) = (decisions[i].candidate, &outlines[i]) else {
+                        return false;
+                    };
                     (0..decisions.len()).any(|j| {
                         j != i
+                            && decisions[j].candidate
                             && !decisions[j].solid
                             && outlines[j].as_ref().is_some_and(|a| {
                                 f64::from(b.near_m - a.near_m) > self.params.behind_m
@@ -615,6 +696,32 @@ impl Classifier {
                     .then(a.1.points.cmp(&b.1.points))
             })
             .map(|(i, _)| i);
+        // The animal model's likeliest cluster (ties: the first) replaces the votes'
+        // choice when it is likely enough and the votes' choice much less likely, or
+        // there is none.
+        let likeliest = decisions
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.animal_probability.is_finite())
+            .fold(None::<(usize, f64)>, |acc, (i, d)| match acc {
+                Some((_, p)) if p >= d.animal_probability => acc,
+                _ => Some((i, d.animal_probability)),
+            });
+        let best = match likeliest {
+            Some((i, p))
+                if p >= self.params.model_min
+                    && best.is_none_or(|b| {
+                        let q = decisions[b].animal_probability;
+                        q.is_nan() || q < self.params.model_ratio * p
+                    }) =>
+            {
+                Some(i)
+            }
+            _ => best.filter(|&b| {
+                let q = decisions[b].animal_probability;
+                q.is_nan() || q >= self.params.model_reject
+            }),
+        };
         if let Some(i) = best {
             // The accepted cluster's own, exact signature (PCL's, every point) gives its
             // species, distance and confidence when it was ranked on a sample.
@@ -654,6 +761,108 @@ impl Classifier {
             && length >= self.params.min_length_m
             && !upright
     }
+}
+
+/// The animal model a `model_file` parameter names: `""` the shipped one, `none` none.
+fn load_model(file: &str) -> Result<Option<Model>, ClassifyError> {
+    let (path, text) = match file {
+        "none" => return Ok(None),
+        "" => ("(shipped default)", DEFAULT_MODEL.to_string()),
+        file => (
+            file,
+            std::fs::read_to_string(file).map_err(|e| ClassifyError::Model {
+                path: file.to_string(),
+                reason: e.to_string(),
+            })?,
+        ),
+    };
+    let model = Model::from_text(&text).map_err(|e: BoostError| ClassifyError::Model {
+        path: path.to_string(),
+        reason: e.to_string(),
+    })?;
+    check_model(path, &model)?;
+    Ok(Some(model))
+}
+
+/// An error unless `model` reads [`model_feature_names`], in order.
+fn check_model(path: &str, model: &Model) -> Result<(), ClassifyError> {
+    let want = model_feature_names();
+    if model.features() != want.as_slice() {
+        return Err(ClassifyError::Model {
+            path: path.to_string(),
+            reason: format!(
+                "its {} features are not the classifier's {} ({}, ...)",
+                model.features().len(),
+                want.len(),
+                want[..3].join(", ")
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Names of the animal model's features, in the order of [`model_features`].
+pub fn model_feature_names() -> Vec<String> {
+    let mut names: Vec<String> = [
+        "top_m",
+        "bottom_m",
+        "length_m",
+        "width_m",
+        "diagonal_m",
+        "sigma0_m",
+        "sigma1_m",
+        "sigma2_m",
+        "normal_z",
+        "silhouette_low",
+        "silhouette_trunk",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    names.extend((0..SILHOUETTE_BANDS).map(|b| format!("silhouette_band{b}")));
+    names.extend((0..super::vfh::VFH_LEN).map(|b| format!("vfh{b}")));
+    names
+}
+
+/// The animal model's features of a cluster: its shape, its silhouette and its ranking
+/// signature (the one the library is searched with). Nothing that depends on the
+/// installation rather than the object (the point count, the range, the camera's
+/// height) is among them.
+pub fn model_features(shape: &ShapeFeatures, outline: &Silhouette, sig: &Vfh) -> Vec<f32> {
+    let mut x = vec![
+        shape.top_m,
+        shape.bottom_m,
+        shape.length_m,
+        shape.width_m,
+        shape.diagonal_m,
+        shape.sigma[0],
+        shape.sigma[1],
+        shape.sigma[2],
+        shape.normal_z,
+        f32::from(outline.low),
+        f32::from(outline.trunk),
+    ];
+    x.extend(outline.bands.iter().map(|&b| f32::from(b)));
+    x.extend_from_slice(&sig.0);
+    x
+}
+
+/// A cluster's model features as the classifier computes them (the signature of an even
+/// sample of `sample_points` points for a larger cluster, normals within
+/// `normal_radius_m` towards `viewpoint`): what `vfh_library build --model` trains on.
+pub fn cluster_model_features(
+    points: &[[f32; 3]],
+    viewpoint: [f32; 3],
+    normal_radius_m: f64,
+    sample_points: usize,
+) -> Result<Vec<f32>, ClassifyError> {
+    let shape = shape_features(points);
+    let sig = if sample_points > 0 && points.len() > sample_points {
+        sampled_signature(points, sample_points, normal_radius_m, viewpoint)?
+    } else {
+        signature(points, normal_radius_m, viewpoint)?
+    };
+    Ok(model_features(&shape, &silhouette(points, viewpoint), &sig))
 }
 
 /// True when the bearing intervals of two silhouettes (seen from the same camera)

@@ -4,7 +4,8 @@
 //! largest ([`Pick::Largest`], label 0).
 //!
 //! The classifier is the shipped default ([`Classifier::new`] with
-//! [`ClassifierParams::default`]), loaded once per process.
+//! [`ClassifierParams::default`]), loaded once per process; for clouds fused from several
+//! views, the same without the animal model ([`fused_classifier`]).
 
 use super::classifier::{Classifier, ClassifierParams, ClassifyError, Decision};
 use crate::cloud::Cloud;
@@ -57,6 +58,24 @@ pub fn default_classifier() -> Result<&'static Classifier, String> {
     static CLASSIFIER: OnceLock<Result<Classifier, String>> = OnceLock::new();
     CLASSIFIER
         .get_or_init(|| Classifier::new(ClassifierParams::default()).map_err(|e| e.to_string()))
+        .as_ref()
+        .map_err(Clone::clone)
+}
+
+/// The shipped library with its default parameters but without the animal model, loaded
+/// once: for clouds fused from several views (`scan`). The model learnt single camera
+/// frames (their silhouette as that camera saw it); a fused cloud seen from one
+/// viewpoint is not one, and on the rig's fused animals it preferred a wall.
+pub fn fused_classifier() -> Result<&'static Classifier, String> {
+    static CLASSIFIER: OnceLock<Result<Classifier, String>> = OnceLock::new();
+    CLASSIFIER
+        .get_or_init(|| {
+            Classifier::new(ClassifierParams {
+                model_file: "none".into(),
+                ..ClassifierParams::default()
+            })
+            .map_err(|e| e.to_string())
+        })
         .as_ref()
         .map_err(Clone::clone)
 }
