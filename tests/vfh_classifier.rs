@@ -3,9 +3,10 @@
 //! frame without an animal, bad parameters, and `vfh_library` on files.
 
 use livestock_perception::bag::BagReader;
+use livestock_perception::camera::{Label, Scene, Shape, Vec3};
 use livestock_perception::camera::{Species, Trunk};
 use livestock_perception::classify::boost::Model;
-use livestock_perception::classify::scenes::{draw, simulate, SimFrame};
+use livestock_perception::classify::scenes::{draw, simulate, visible_share, SimFrame};
 use livestock_perception::classify::{model_feature_names, Classifier, ClassifierParams, Library};
 use livestock_perception::cloud::Cloud;
 use livestock_perception::io::write_cloud;
@@ -247,6 +248,33 @@ fn the_animal_model_overrides_and_vetoes_the_votes() {
     .expect("parses");
     let e = c.set_model(Some(other)).expect_err("refused").to_string();
     assert!(e.contains("features"), "{e}");
+}
+
+#[test]
+fn the_visible_share_is_what_the_clutter_leaves_of_the_animal() {
+    let d = draw(Species::Cattle, Trunk::Ellipsoids, 97_000, 4);
+    // The floor and the animal alone: all of it.
+    let mut alone = d.clone();
+    alone.scene = Scene::new();
+    alone.classes.clear();
+    for (o, class) in d.scene.objects().iter().zip(&d.classes) {
+        if matches!(*class, "floor" | "animal") {
+            alone.scene.add(o.shape.clone(), o.label);
+            alone.classes.push(class);
+        }
+    }
+    assert_eq!(visible_share(&alone), 1.0);
+    // A metre-wide block halfway between the camera and the animal hides most of it.
+    let mut blocked = alone.clone();
+    let p = &d.case.placement;
+    let mid = 0.5 * (d.pose.position + Vec3::new(p.x, p.y, 0.6));
+    blocked.scene.add(
+        Shape::aabb(mid - Vec3::repeat(0.5), mid + Vec3::repeat(0.5)),
+        Label::Bale,
+    );
+    blocked.classes.push("bale");
+    let share = visible_share(&blocked);
+    assert!((0.0..0.5).contains(&share), "{share}");
 }
 
 #[test]

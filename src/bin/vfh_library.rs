@@ -10,7 +10,7 @@ use livestock_perception::camera::{Species, Trunk};
 use livestock_perception::classify::boost::{BoostParams, Model};
 use livestock_perception::classify::classifier::{sampled_signature, shape_features, silhouette};
 use livestock_perception::classify::library::ANIMAL;
-use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, SceneDraw};
+use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, visible_share, SceneDraw};
 use livestock_perception::classify::{cluster_model_features, model_feature_names};
 use livestock_perception::classify::{
     signature, vfh, Classifier, ClassifierParams, Entry, Library, Search, Vfh, VfhParams,
@@ -26,6 +26,14 @@ use std::time::Instant;
 
 /// The normal-estimation radius of libraries built here unless `--normal-radius` says.
 const NORMAL_RADIUS_M: f64 = 0.05;
+/// The brackets of the animal's visible share in `confusion` (lower bound, name), from
+/// the top.
+const SHARE_BRACKETS: [(f64, &str); 3] = [
+    (0.9, "whole (90 % or more)"),
+    (0.5, "partly hidden (50-90 %)"),
+    (0.0, "mostly hidden (under 50 %)"),
+];
+
 /// First seed of the held-out scenes (`confusion`); the shipped library uses seeds below.
 const HELD_OUT_SEED: u64 = 90_000;
 /// The mesh animal of the held-out scenes unless `--mesh` says (relative to the
@@ -79,7 +87,9 @@ confusion runs the classifier on held-out simulated scenes (seeds from 90000 unl
           and prints the confusion table (true class x decision), the frame
           rates (animal accepted with every other cluster rejected; and species right),
           the frames whose animal is hardly visible (not segmented, or under 300
-          points) apart, each animal family, the same frames without the animal (its
+          points) apart, each animal family, the frames by how much of the animal the
+          clutter leaves in view (classify::scenes::visible_share: whole, partly or
+          mostly hidden), the same frames without the animal (its
           cluster and the pieces split off it removed: what is accepted there, a
           false alarm), the time per frame, and every failed frame with each
           cluster's decision (votes, candidate, standing, range).
@@ -542,6 +552,9 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     let mut per_family: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
     // Frames without the animal: what the classifier made of the rest.
     let mut without: BTreeMap<String, usize> = BTreeMap::new();
+    // Frames by how much of the animal the clutter leaves in view: (frames, right,
+    // species right) per share bracket.
+    let mut by_share = [(0usize, 0usize, 0usize); SHARE_BRACKETS.len()];
     for spec in scene_specs(scenes, mesh_scenes, mesh.as_ref()) {
         let (species, index) = (spec.species, spec.index);
         {
@@ -640,6 +653,15 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                     hard += 1;
                     hard_ok += usize::from(ok && sp_ok);
                 }
+                let share = visible_share(&d);
+                let bracket = SHARE_BRACKETS
+                    .iter()
+                    .position(|(lo, _)| share >= *lo)
+                    .unwrap_or(SHARE_BRACKETS.len() - 1);
+                let b = &mut by_share[bracket];
+                b.0 += 1;
+                b.1 += usize::from(ok);
+                b.2 += usize::from(ok && sp_ok);
                 let fam = per_family.entry(spec.family.clone()).or_default();
                 fam.0 += 1;
                 fam.1 += usize::from(ok);
@@ -737,6 +759,15 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     for (fam, (n, ok, sp)) in &per_family {
         println!(
             "  {fam}: {n} frames, accepted right {ok} ({:.1} %), species right {sp} ({:.1} %)",
+            100.0 * *ok as f64 / (*n).max(1) as f64,
+            100.0 * *sp as f64 / (*n).max(1) as f64
+        );
+    }
+    println!("| the animal in view (its pixels against the view without clutter) | frames | right | species right |");
+    println!("|---|---|---|---|");
+    for ((_, name), (n, ok, sp)) in SHARE_BRACKETS.iter().zip(&by_share) {
+        println!(
+            "| {name} | {n} | {ok} ({:.1} %) | {sp} ({:.1} %) |",
             100.0 * *ok as f64 / (*n).max(1) as f64,
             100.0 * *sp as f64 / (*n).max(1) as f64
         );

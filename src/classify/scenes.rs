@@ -17,6 +17,9 @@
 //! measured animal (its largest cluster; `animal_part` for pieces split off it),
 //! `occluded_animal` for the second one, the clutter's own names, `floor`
 //! for floor remnants).
+//!
+//! How much of the animal the clutter hides: [`visible_share`] (the animal's pixels in
+//! the scene against its pixels in the same view without the clutter).
 
 use crate::accuracy::{case_of, chain, Case};
 use crate::camera::barn::{add_barn_free, add_gate, add_person, add_round_bale};
@@ -400,6 +403,34 @@ fn draw_with(
         scene,
         classes,
     }
+}
+
+/// How much of the measured animal the clutter leaves in view: the camera's pixels whose
+/// ray first meets the animal, over those of the same view of the floor and the animal
+/// alone (1: nothing stands in front of it; 0: hidden, or out of view altogether).
+pub fn visible_share(d: &SceneDraw) -> f64 {
+    let renderer = Renderer::new(CameraModel::o3d303());
+    let animal_pixels = |scene: &Scene, classes: &[&str]| -> usize {
+        renderer
+            .render(scene, &d.pose, &SensorModel::default(), d.noise_seed)
+            .objects
+            .iter()
+            .filter(|&&o| classes.get(o as usize) == Some(&"animal"))
+            .count()
+    };
+    let mut alone = Scene::new();
+    let mut classes = Vec::new();
+    for (o, class) in d.scene.objects().iter().zip(&d.classes) {
+        if matches!(*class, "floor" | "animal") {
+            alone.add(o.shape.clone(), o.label);
+            classes.push(*class);
+        }
+    }
+    let whole = animal_pixels(&alone, &classes);
+    if whole == 0 {
+        return 0.0;
+    }
+    animal_pixels(&d.scene, &d.classes) as f64 / whole as f64
 }
 
 /// Renders, filters (the pipeline's chain: crop, statistical outlier removal, 3 cm
