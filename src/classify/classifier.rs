@@ -11,7 +11,7 @@
 //! [`DEFAULT_MODEL`]) then has the last word: its likeliest cluster, at least
 //! `model_min` likely, replaces the votes' choice when that one is less than
 //! `model_ratio` as likely (or there is none), and the votes' choice is dropped when the
-//! model gives it under `model_reject`.
+//! model gives it under `model_reject` (off by default).
 
 use super::boost::{BoostError, Model};
 use super::library::{Library, LibraryError, Neighbour, Scale, ScaleWeights, Search};
