@@ -8,7 +8,7 @@ use livestock_perception::camera::loft::dairy_cow_dims;
 use livestock_perception::camera::mesh_animal::MeshAnimal;
 use livestock_perception::camera::{Species, Trunk};
 use livestock_perception::classify::boost::{BoostParams, Model};
-use livestock_perception::classify::classifier::{sampled_signature, shape_features, silhouette};
+use livestock_perception::classify::classifier::{ranking_signature, shape_features, silhouette};
 use livestock_perception::classify::library::ANIMAL;
 use livestock_perception::classify::scenes::{draw, draw_mesh, simulate, visible_share, SceneDraw};
 use livestock_perception::classify::{cluster_model_features, model_feature_names};
@@ -205,7 +205,13 @@ fn species_name(s: Species) -> &'static str {
 /// Labelled simulated clusters of `scenes` scenes per species and trunk from `seed`.
 /// The library entries of the simulated scenes, and the animal model's training samples
 /// (features, is the animal) of the same clusters.
-fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<(Vec<Entry>, Vec<Sample>)> {
+/// `sample_points`: the classifier's, whose ranking signatures the model is fed.
+fn sim_entries(
+    scenes: u64,
+    seed: u64,
+    radius: f64,
+    sample_points: usize,
+) -> Result<(Vec<Entry>, Vec<Sample>)> {
     let mut entries = Vec::new();
     let mut samples = Vec::new();
     for species in [Species::Cattle, Species::Sheep] {
@@ -243,19 +249,22 @@ fn sim_entries(scenes: u64, seed: u64, radius: f64) -> Result<(Vec<Entry>, Vec<S
                     let Ok(sig) = signature(&points, radius, frame.viewpoint) else {
                         continue;
                     };
+                    let shape = shape_features(&points);
                     samples.push((
                         cluster_model_features(
                             &points,
                             frame.viewpoint,
                             radius,
-                            ClassifierParams::default().sample_points,
+                            sample_points,
+                            &shape,
+                            &sig,
                         )?,
                         t.class == ANIMAL,
                     ));
                     entries.push(Entry {
                         species: t.species.map(|s| species_name(s).to_string()),
                         class: t.class.to_string(),
-                        scale: shape_features(&points).scale(),
+                        scale: shape.scale(),
                         source: format!(
                             "sim:seed={seed},scene={index},trunk={},build={},points={}",
                             trunk.name(),
@@ -349,6 +358,7 @@ fn build_cmd(args: &[String]) -> Result<()> {
     };
     let mut entries = Vec::new();
     let mut samples = Vec::new();
+    let sample_points = ClassifierParams::default().sample_points;
     if a.switches.iter().any(|s| s == "--sim") {
         let scenes: u64 = a.number("--scenes", 100)?;
         let seed: u64 = a.number("--seed", 1)?;
@@ -356,7 +366,7 @@ fn build_cmd(args: &[String]) -> Result<()> {
             bail!("--seed {seed}: seeds from {HELD_OUT_SEED} are held out for `confusion`");
         }
         let t0 = Instant::now();
-        let (e, s) = sim_entries(scenes, seed, radius)?;
+        let (e, s) = sim_entries(scenes, seed, radius, sample_points)?;
         entries.extend(e);
         samples.extend(s);
         eprintln!(
@@ -381,19 +391,15 @@ fn build_cmd(args: &[String]) -> Result<()> {
         for (k, points) in file_clusters(Path::new(path))?.iter().enumerate() {
             let sig = signature(points, radius, viewpoint)
                 .with_context(|| format!("{path}: cluster {k}"))?;
+            let shape = shape_features(points);
             samples.push((
-                cluster_model_features(
-                    points,
-                    viewpoint,
-                    radius,
-                    ClassifierParams::default().sample_points,
-                )?,
+                cluster_model_features(points, viewpoint, radius, sample_points, &shape, &sig)?,
                 class == ANIMAL,
             ));
             entries.push(Entry {
                 species: (species != "-").then(|| species.to_string()),
                 class: class.to_string(),
-                scale: shape_features(points).scale(),
+                scale: shape.scale(),
                 source: format!("file:{path}#{k}"),
                 view: format!(
                     "viewpoint={},{},{}",
@@ -953,10 +959,8 @@ fn dump_cmd(args: &[String]) -> Result<()> {
             };
             let enough = points.len() >= 30;
             let cap = c.params.sample_points;
-            let ranked = if enough && cap > 0 && points.len() > cap {
-                sampled_signature(&points, cap, NORMAL_RADIUS_M, frame.viewpoint).ok()
-            } else if enough {
-                signature(&points, NORMAL_RADIUS_M, frame.viewpoint).ok()
+            let ranked = if enough {
+                ranking_signature(&points, cap, NORMAL_RADIUS_M, frame.viewpoint).ok()
             } else {
                 None
             };

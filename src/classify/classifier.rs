@@ -600,23 +600,21 @@ impl Classifier {
         for (label, points) in groups {
             let shape = shape_features(&points);
             let scale = shape.scale();
-            let sampled = cap > 0 && points.len() > cap;
+            let sampled = ranked_on_sample(points.len(), cap);
             let judged = if points.len() < self.params.min_points || !self.plausible(&shape) {
                 None
             } else {
-                let sig = if sampled {
-                    sampled_signature(&points, cap, self.library.normal_radius_m, viewpoint)
-                } else {
-                    self.signature(&points, viewpoint)
-                };
-                match sig {
+                match ranking_signature(&points, cap, self.library.normal_radius_m, viewpoint) {
                     Ok(sig) => Some((self.judge(&sig, &scale).1, sig)),
                     Err(ClassifyError::Vfh(VfhError::TooFewPoints { .. })) => None,
                     Err(e) => return Err(e),
                 }
             };
-            let ranked_sig = judged.as_ref().map(|(_, sig)| sig.clone());
-            let mut d = judged.map(|(d, _)| d).unwrap_or(Decision {
+            let (judged, ranked_sig) = match judged {
+                Some((d, sig)) => (Some(d), Some(sig)),
+                None => (None, None),
+            };
+            let mut d = judged.unwrap_or(Decision {
                 label,
                 points: 0,
                 class: None,
@@ -847,22 +845,53 @@ pub fn model_features(shape: &ShapeFeatures, outline: &Silhouette, sig: &Vfh) ->
     x
 }
 
-/// A cluster's model features as the classifier computes them (the signature of an even
-/// sample of `sample_points` points for a larger cluster, normals within
-/// `normal_radius_m` towards `viewpoint`): what `vfh_library build --model` trains on.
+/// True when a cluster of `points` points is ranked on the signature of a sample of
+/// `sample_points` (0: never).
+pub fn ranked_on_sample(points: usize, sample_points: usize) -> bool {
+    sample_points > 0 && points > sample_points
+}
+
+/// The signature a cluster is ranked on (the library searched with, the model fed): of an
+/// even sample of `sample_points` points for a larger cluster ([`sampled_signature`]),
+/// else of every point ([`signature`]); normals within `normal_radius_m` towards
+/// `viewpoint`.
+pub fn ranking_signature(
+    points: &[[f32; 3]],
+    sample_points: usize,
+    normal_radius_m: f64,
+    viewpoint: [f32; 3],
+) -> Result<Vfh, ClassifyError> {
+    if ranked_on_sample(points.len(), sample_points) {
+        sampled_signature(points, sample_points, normal_radius_m, viewpoint)
+    } else {
+        signature(points, normal_radius_m, viewpoint)
+    }
+}
+
+/// A cluster's model features as the classifier computes them, given its `shape` and its
+/// `exact` signature (every point's, normals within `normal_radius_m` towards
+/// `viewpoint`; the ranking signature is computed only for a cluster ranked on a sample):
+/// what `vfh_library build --model` trains on.
 pub fn cluster_model_features(
     points: &[[f32; 3]],
     viewpoint: [f32; 3],
     normal_radius_m: f64,
     sample_points: usize,
+    shape: &ShapeFeatures,
+    exact: &Vfh,
 ) -> Result<Vec<f32>, ClassifyError> {
-    let shape = shape_features(points);
-    let sig = if sample_points > 0 && points.len() > sample_points {
-        sampled_signature(points, sample_points, normal_radius_m, viewpoint)?
+    let sampled;
+    let ranked = if ranked_on_sample(points.len(), sample_points) {
+        sampled = sampled_signature(points, sample_points, normal_radius_m, viewpoint)?;
+        &sampled
     } else {
-        signature(points, normal_radius_m, viewpoint)?
+        exact
     };
-    Ok(model_features(&shape, &silhouette(points, viewpoint), &sig))
+    Ok(model_features(
+        shape,
+        &silhouette(points, viewpoint),
+        ranked,
+    ))
 }
 
 /// True when the bearing intervals of two silhouettes (seen from the same camera)

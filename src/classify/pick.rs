@@ -56,10 +56,7 @@ impl Picked {
 /// The shipped classifier with its default parameters, loaded once.
 pub fn default_classifier() -> Result<&'static Classifier, String> {
     static CLASSIFIER: OnceLock<Result<Classifier, String>> = OnceLock::new();
-    CLASSIFIER
-        .get_or_init(|| Classifier::new(ClassifierParams::default()).map_err(|e| e.to_string()))
-        .as_ref()
-        .map_err(Clone::clone)
+    loaded(&CLASSIFIER, ClassifierParams::default)
 }
 
 /// The shipped library with its default parameters but without the animal model, loaded
@@ -68,14 +65,18 @@ pub fn default_classifier() -> Result<&'static Classifier, String> {
 /// viewpoint is not one, and on the rig's fused animals it preferred a wall.
 pub fn fused_classifier() -> Result<&'static Classifier, String> {
     static CLASSIFIER: OnceLock<Result<Classifier, String>> = OnceLock::new();
-    CLASSIFIER
-        .get_or_init(|| {
-            Classifier::new(ClassifierParams {
-                model_file: "none".into(),
-                ..ClassifierParams::default()
-            })
-            .map_err(|e| e.to_string())
-        })
+    loaded(&CLASSIFIER, || ClassifierParams {
+        model_file: "none".into(),
+        ..ClassifierParams::default()
+    })
+}
+
+/// The classifier of `cell`, loaded with `params` the first time.
+fn loaded(
+    cell: &'static OnceLock<Result<Classifier, String>>,
+    params: impl FnOnce() -> ClassifierParams,
+) -> Result<&'static Classifier, String> {
+    cell.get_or_init(|| Classifier::new(params()).map_err(|e| e.to_string()))
         .as_ref()
         .map_err(Clone::clone)
 }
