@@ -602,6 +602,12 @@ const MIRROR_POINTS: usize = 4000;
 const MIRROR_ROUNDS: usize = 40;
 /// First step of the search in roll and yaw, degrees (halved when no step improves).
 const MIRROR_STEP_DEG: f64 = 4.0;
+/// A sole-band point of the unfiltered cloud farther than this (metres) from every
+/// filtered body point of the band is a stray (a flying pixel a metre or more off the
+/// animal, kept by the export), not a foot's: [`by_symmetry`] does not take it as a sole.
+/// Mixed pixels at the hooves' edge on the floor, nearer, are kept: they carry the
+/// floor's depth.
+pub const SOLE_NEAR_BODY_M: f64 = 0.2;
 /// A reflected point costs at most this distance (metres) to its nearest point.
 pub const MIRROR_CAP_M: f64 = 0.05;
 /// The mirror plane may turn the up direction by at most this much (degrees); a larger
@@ -711,7 +717,8 @@ pub fn mirror_plane(
 /// in the animal's left/right mirror plane ([`mirror_plane`], from the filtered `body`),
 /// which fixes the roll; the pitch about the mirror plane's normal is that of the line
 /// through the front and the hind feet's soles (the lowest of the unfiltered `raw`
-/// points in the sole band, split at the body's centroid along the axis; when those
+/// points in the sole band within [`SOLE_NEAR_BODY_M`] of the filtered body there,
+/// split at the body's centroid along the axis; when those
 /// turn the plane by more than [`MAX_MIRROR_TURN_DEG`], the lowest with another within
 /// [`SOLE_SUPPORT_M`] above it): each pair of legs stands on the ground.
 /// The height is the lower of the two soles. `None` when the mirror plane is not found,
@@ -738,11 +745,24 @@ pub fn by_symmetry(
     let centre =
         forward.dot(&(finite_body.iter().sum::<Vector3<f64>>() / finite_body.len().max(1) as f64));
     // The sole band's points by height above the plane, front and hind of the centre.
+    let in_band = |q: &Vector3<f64>| {
+        let h = n.dot(q) + plane[3];
+        h >= -SOLE_BAND_DOWN * height && h <= SOLE_BAND_UP * height
+    };
+    let low_body: Vec<[f32; 3]> = body
+        .iter()
+        .filter(|p| p.iter().all(|c| c.is_finite()) && in_band(&v(p)))
+        .copied()
+        .collect();
+    let near = crate::spatial::PointTree::new(&low_body);
     let mut groups: [Vec<(f64, Vector3<f64>)>; 2] = [Vec::new(), Vec::new()];
     for p in raw.iter().filter(|p| p.iter().all(|c| c.is_finite())) {
         let q = v(p);
-        let h = n.dot(&q) + plane[3];
-        if h >= -SOLE_BAND_DOWN * height && h <= SOLE_BAND_UP * height {
+        if in_band(&q)
+            && near
+                .nearest_one(p)
+                .is_some_and(|(_, d2)| f64::from(d2) <= SOLE_NEAR_BODY_M * SOLE_NEAR_BODY_M)
+        {
             groups[usize::from(forward.dot(&q) > centre)].push((up.dot(&q), q));
         }
     }

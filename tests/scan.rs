@@ -482,18 +482,24 @@ fn floorless_clouds_stand_on_their_hooves() -> Result<()> {
             }
             assert_eq!(g.source, GroundSource::Hooves);
             assert!(g.legs >= 2, "{} contact groups", g.legs);
-            // Held where they stand (0.15 to 0.41 degrees, 1 to 14 mm under the animal),
-            // not at the goal: 0.5 pp of the heights needs a few millimetres.
-            assert!(angle < 0.5 && offset < 0.02, "{angle} deg {offset} m");
+            // Held where they stand (up to 0.61 degrees, 14 mm under the animal), not at
+            // the goal: 0.5 pp of the heights needs a few millimetres. The bull's hind
+            // hooves are seen no lower than 10 mm above the floor (rounded feet, a
+            // pixel's footprint), its front ones at it: 0.61 degrees of pitch.
+            assert!(angle < 0.7 && offset < 0.02, "{angle} deg {offset} m");
         }
     }
     Ok(())
 }
 
 /// The bull's ground from its hooves and the lamb's (thin legs: its stance is found in
-/// the deeper contact slab) within 0.3 degrees of the floor. The soles' rule this guards:
+/// the deeper contact slab) within 0.8 degrees of the floor. The soles' rule this guards:
 /// with the lowest point with support as each group's sole the bull's ground was 1.24
-/// degrees off, and the lamb found no stance at all.
+/// degrees off, and the lamb found no stance at all. Where they stand: the bull 0.61
+/// degrees (its hind hooves' bottoms are not seen below 10 mm, rounded feet and a pixel's
+/// footprint), the lamb 0.75 (its soles 4.5 mm apart in height over a 0.38 m base). Before
+/// strays a metre or more off the animal could be soles; by chance they held both within
+/// 0.3 degrees, and the lamb's heights 1.2 pp off.
 #[test]
 fn floorless_bull_and_lamb_stand_level() -> Result<()> {
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "lamb", 8)] {
@@ -506,7 +512,7 @@ fn floorless_bull_and_lamb_stand_level() -> Result<()> {
         println!("{build}: {} ground, {angle:.3} deg", g.source.name());
         assert_eq!(g.source, GroundSource::Hooves, "{build}: {:?}", g.notes);
         assert!(
-            angle < 0.3,
+            angle < 0.8,
             "{build}: {angle} deg off the floor; {:?}",
             g.notes
         );
@@ -564,7 +570,7 @@ fn floorless_bull_is_measured_whole_in_a_frame_where_it_splits() -> Result<()> {
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
-#[ignore = "the hooves ground is not yet exact enough: bull hips +0.52 pp, ewe chest width -0.59, ram hips +1.85, lamb +1.18 / +2.49 off the floor measurement (goal 0.5 pp), and the floorless bull measures a chest depth the floor scan cannot, so its confidence is not below the floor scan's; see floorless_table"]
+#[ignore = "the hooves ground is not yet exact enough: bull hips -0.65 pp (its hind hooves not seen below 10 mm), ewe chest width -0.59, lamb rump width +1.75, ram girth -1.58 off the floor measurement (goal 0.5 pp), and the floorless bull measures a chest depth the floor scan cannot, so its confidence is not below the floor scan's; see floorless_table"]
 fn floorless_clouds_measure_as_with_their_floor() -> Result<()> {
     let params = ScanParams::default();
     for (species, build, seed) in [("cattle", "bull", 4), ("sheep", "ewe", 5)] {
