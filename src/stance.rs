@@ -864,6 +864,23 @@ mod tests {
     }
 
     #[test]
+    fn a_stray_point_off_the_body_is_no_sole() {
+        let body = table(0.0);
+        let s = standing_plane(&body, None, &StanceParams::default()).expect("it stands");
+        // A flying pixel 2 cm under the floor, 3 m beside the table's hind legs.
+        let mut raw = body.clone();
+        raw.push([-0.7, 3.3, -2.02]);
+        let plane = by_symmetry(&raw, &body, s.plane, 1.3).expect("mirror plane");
+        let n = Vector3::new(plane[0], plane[1], plane[2]);
+        assert!(n.z > (0.1f64).to_radians().cos(), "{plane:?}");
+        // The floor (z = -2 after the move) under the table's centre.
+        assert!(
+            (n.dot(&Vector3::new(0.0, 0.3, -2.0)) + plane[3]).abs() < 0.003,
+            "{plane:?}"
+        );
+    }
+
+    #[test]
     fn a_legless_body_does_not_stand() {
         let body: Vec<[f32; 3]> = table(0.0).into_iter().filter(|p| p[2] > -1.3).collect();
         // Cut away the legs (below -2 + 0.7): the box alone lies on a face, filling it.
