@@ -567,6 +567,41 @@ fn floorless_bull_is_measured_whole_in_a_frame_where_it_splits() -> Result<()> {
     Ok(())
 }
 
+/// The ram's rig views hold a mixed pixel 14 cm under the chest, at the girth section's
+/// side: taken into the section's hull it read the girth 2.2 % long, and as a point down
+/// at the leg band it hid the chest floor (no chest depth, no body length). The section
+/// drops points lying apart from the rest (`measure::section::without_strays`).
+#[test]
+fn a_mixed_pixel_under_the_chest_does_not_widen_the_girth() -> Result<()> {
+    let (views, truth) = rig("sheep", "ram", 6)?;
+    let dir = tmp()?;
+    let r = scan_files(
+        &write_views(dir.path(), &views, &Rigid::identity())?,
+        Species::Sheep,
+        GroundHint::None,
+        &ScanParams::default(),
+    )?;
+    let b = r.body_size();
+    let err = |got: f64, want: f64| 100.0 * (got - want).abs() / want;
+    assert!(
+        err(b.heart_girth_m, truth.heart_girth) < 1.0,
+        "girth {} vs {}",
+        b.heart_girth_m,
+        truth.heart_girth
+    );
+    assert!(
+        err(b.chest_depth_m, truth.chest_depth) < 1.0,
+        "chest depth {}",
+        b.chest_depth_m
+    );
+    assert!(
+        err(b.body_length_m, truth.body_length) < 1.0,
+        "body length {}",
+        b.body_length_m
+    );
+    Ok(())
+}
+
 /// Waits for the measurer: floorless clouds (Open3D-style PLY, one fused file) measure
 /// within 0.5 percentage points of the same views with their floor.
 #[test]
@@ -959,6 +994,7 @@ fn floorless_table() -> Result<()> {
             .map(|((n, a), t)| format!("{}={:+.2}", &n[..n.len() - 2], 100.0 * (a - t) / t))
             .collect();
         println!("{name} floor - truth: {}", cells.join(" "));
+
         let barn = fused(&views, &Rigid::identity(), Label::is_animal);
         let c = barn
             .iter()

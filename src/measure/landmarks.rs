@@ -34,7 +34,9 @@ use super::profile::{
     cap_top, cap_top_beyond, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
     Column, Sz,
 };
-use super::section::{convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter};
+use super::section::{
+    convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter, without_strays,
+};
 use super::{
     weight, BodyAxis, Landmark, Landmarks, MeasureError, MeasureParams, Measurement, SectionLoop,
     Species, P3,
@@ -500,11 +502,15 @@ pub fn measure_points(
     // 6. Girth section.
     let girth_s = front.s_min - params.girth_behind * front.width();
     let half = (params.section_half * front.width()).max(0.5 * params.band_m);
-    let chest: Vec<[f64; 2]> = body
-        .iter()
-        .filter(|p| (p[0] - girth_s).abs() <= half && p[2] > super::profile::LEG_BAND[1] * height)
-        .map(|p| [p[1], p[2]])
-        .collect();
+    let chest: Vec<[f64; 2]> = without_strays(
+        &body
+            .iter()
+            .filter(|p| {
+                (p[0] - girth_s).abs() <= half && p[2] > super::profile::LEG_BAND[1] * height
+            })
+            .map(|p| [p[1], p[2]])
+            .collect::<Vec<_>>(),
+    );
     let mut girth = SectionLoop {
         plane: Some(super::SectionPlane {
             centre: frame.centre,
@@ -631,11 +637,13 @@ pub fn measure_points(
         } else {
             0.5 * h[2]
         };
-        let slab: Vec<[f64; 2]> = body
-            .iter()
-            .filter(|p| (p[0] - h[0]).abs() <= half && p[2] > floor)
-            .map(|p| [p[1], p[2]])
-            .collect();
+        let slab: Vec<[f64; 2]> = without_strays(
+            &body
+                .iter()
+                .filter(|p| (p[0] - h[0]).abs() <= half && p[2] > floor)
+                .map(|p| [p[1], p[2]])
+                .collect::<Vec<_>>(),
+        );
         if slab.len() >= MIN_SECTION_POINTS {
             let cover = coverage(&slab);
             let sides = side_extremes(&slab, side_cap(&slab));

@@ -28,6 +28,45 @@ pub const TOP_BAND: f64 = 0.08;
 
 pub use crate::geometry::convex_hull;
 
+/// A section point whose nearest other point lies farther than this many times the
+/// section's median nearest-point distance, and farther than [`STRAY_MIN_M`], is a stray.
+pub const STRAY_SPACINGS: f64 = 6.0;
+/// The least distance (metres) from a stray to the rest of its section.
+pub const STRAY_MIN_M: f64 = 0.05;
+
+/// The section without its strays: the points lying apart from every other (a mixed
+/// pixel between the chest and the floor, 14 cm under a ram's chest, had widened its
+/// hull and girth by 22 mm), by [`STRAY_SPACINGS`] and [`STRAY_MIN_M`]. A tape meets the
+/// skin, not a point the camera smeared into the air. Sections of fewer than three
+/// points come back as they are.
+pub fn without_strays(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    if points.len() < 3 {
+        return points.to_vec();
+    }
+    let nearest: Vec<f64> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            points
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    let mut sorted = nearest.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let limit = (STRAY_SPACINGS * median).max(STRAY_MIN_M);
+    points
+        .iter()
+        .zip(&nearest)
+        .filter(|(_, d)| **d <= limit)
+        .map(|(p, _)| *p)
+        .collect()
+}
+
 /// Fraction of [`COVERAGE_BINS`] direction sectors around the bounding-box centre that
 /// hold a point.
 pub fn coverage(points: &[[f64; 2]]) -> f64 {
@@ -321,6 +360,34 @@ mod tests {
                 [a * t.cos(), 1.0 + b * t.sin()]
             })
             .collect()
+    }
+
+    #[test]
+    fn a_stray_under_the_section_is_dropped_and_the_skin_kept() {
+        // A chest 0.5 m wide and 0.4 m deep, points 1 cm apart, with a mixed pixel
+        // 14 cm under it and a pair of points 2 cm apart 10 cm beside it.
+        let n = 180;
+        let mut chest = ellipse(
+            0.25,
+            0.2,
+            n,
+            0.0,
+            std::f64::consts::TAU * (n - 1) as f64 / n as f64,
+        );
+        let skin = chest.clone();
+        chest.push([0.1, 0.66]);
+        chest.push([0.35, 1.0]);
+        chest.push([0.35, 1.02]);
+        let kept = without_strays(&chest);
+        assert_eq!(&kept[..n], &skin[..], "the skin is kept");
+        assert_eq!(
+            kept.len(),
+            n + 2,
+            "only the lone point goes: {:?}",
+            &kept[n..]
+        );
+        assert!(!kept.contains(&[0.1, 0.66]));
+        assert_eq!(without_strays(&[[0.0, 0.0], [5.0, 5.0]]).len(), 2);
     }
 
     #[test]
