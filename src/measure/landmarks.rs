@@ -502,15 +502,15 @@ pub fn measure_points(
     // 6. Girth section.
     let girth_s = front.s_min - params.girth_behind * front.width();
     let half = (params.section_half * front.width()).max(0.5 * params.band_m);
-    let chest: Vec<[f64; 2]> = without_strays(
-        &body
-            .iter()
-            .filter(|p| {
-                (p[0] - girth_s).abs() <= half && p[2] > super::profile::LEG_BAND[1] * height
-            })
-            .map(|p| [p[1], p[2]])
-            .collect::<Vec<_>>(),
-    );
+    let section: Vec<[f64; 2]> = body
+        .iter()
+        .filter(|p| (p[0] - girth_s).abs() <= half && p[2] > super::profile::LEG_BAND[1] * height)
+        .map(|p| [p[1], p[2]])
+        .collect();
+    // The hull, the walls and the floor are read without the points lying apart (a
+    // mixed pixel under the chest); whether the section reaches the leg band is asked
+    // of every point, since a leg's sparse points there look the same.
+    let chest = without_strays(&section);
     let mut girth = SectionLoop {
         plane: Some(super::SectionPlane {
             centre: frame.centre,
@@ -535,7 +535,7 @@ pub fn measure_points(
     // not the chest floor, which is then not seen (and the depth not used to place the
     // ends).
     let cut_z = super::profile::LEG_BAND[1] * height;
-    let reaches_cut = chest.iter().any(|p| p[1] < cut_z + params.band_m);
+    let reaches_cut = section.iter().any(|p| p[1] < cut_z + params.band_m);
     if reaches_cut && chest.len() >= MIN_SECTION_POINTS {
         notes.push(
             "chest floor not seen: the girth section runs down to the leg band (a leg in the section)"
