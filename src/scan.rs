@@ -38,14 +38,20 @@
 //!    ([`crate::stance::on_soles`]) and turned by the animal's mirror plane and its
 //!    front and hind soles ([`crate::stance::by_symmetry`]). When no stance is found, the
 //!    contacts are looked for again in a slab twice as deep, in cells half as large (thin
-//!    legs whose feet the filters thinned unequally). Not exact yet: the tilt is 0.06 to
-//!    0.94 degrees off, so heights are up to 2.5 percentage points off the floor
+//!    legs whose feet the filters thinned unequally). Not exact yet: the tilt is 0.11 to
+//!    0.75 degrees off, so heights are up to 0.65 percentage points off the floor
 //!    measurement (goal 0.5; `floorless_table` in `tests/scan.rs`).
 //! 3. **Given.** `--ground a,b,c,d` is the ground plane in the world frame (its normal is
 //!    turned towards the animal, whichever sign it was given with). `--up x,y,z` is the up
 //!    direction: a floor is looked for with its normal within 10° of it (`floor` when
 //!    the animal stands on one); otherwise the ground is perpendicular to `up` through
 //!    the animal's hooves (its lowest points when no legs are found): `given`.
+//!
+//! On a floor or a given ground the animal's pieces join it too: the other clusters
+//! above the ground within `hooves.join_tolerance` of it with 90% of their points inside
+//! its footprint box (ground frame, x along its long axis, grown by 5 cm, up to its top).
+//! Occlusion splits the chest's far side or a lower leg off the largest piece; a gate or
+//! a person beside the animal stands mostly outside that box.
 //!
 //! Without a floor, legs, `--up` or `--ground`, [`ScanError::NoGround`] says so and
 //! names `--up` and `--ground`.
@@ -365,7 +371,7 @@ impl GroundSource {
 /// | `hoof_slab` | 0.25 | leg search: the lowest fraction of the animal's extent |
 /// | `min_legs` | 3 | fewer legs: no hooves ground |
 /// | `hooves_confidence` | 0.8 | confidence factor of a hooves ground |
-/// | `hooves_join_m` | 0.12 | no floor: the animal's pieces within this distance of each other (a leg's lower part that occlusion split off) join it before the stance is looked for (`hooves.join_tolerance`) |
+/// | `hooves_join_m` | 0.12 | the animal's pieces within this distance of it join it: with no floor before the stance is looked for (a leg's lower part that occlusion split off); on a floor or a given ground those inside its footprint (`hooves.join_tolerance`) |
 /// | `measure` | [`MeasureParams::default`] | the measurer (`measure.*`, `weight.*`) |
 /// | `pick` | classifier | `animal.pick`: with several thick clusters on the ground, the animal is the one the VFH classifier accepts (`classifier`; the largest when it accepts none) or the largest (`largest`) |
 /// | `viewpoint` | `None` (the world origin) | the sensor's position in the world frame, for the classifier's signatures ([`scan_files`]: the mean of the files' pose origins) |
@@ -616,7 +622,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         dbl(
             "hooves.join_tolerance",
             d.hooves_join_m,
-            "no floor in the cloud: the animal's pieces within this distance (m) of each other join it before its stance is looked for (a leg's lower part that occlusion split off), > 0",
+            "the animal's pieces within this distance (m) of it join it: with no floor before its stance is looked for (a leg's lower part that occlusion split off), on a floor or a given ground those with 90% of their points inside its footprint box, > 0",
         ),
     ];
     specs.extend(measure::param_specs());
@@ -1195,6 +1201,21 @@ pub fn find_ground(
             classified_animal(&pts, animal, plane_c, &eye, params, &mut notes)?
         }
     };
+    // Occlusion splits pieces off an animal on a floor or a given ground as it does off
+    // a floorless one (the far side of the chest, a lower leg): the pieces within its
+    // footprint join it (the hooves' animal has joined its pieces already).
+    let animal = if source != GroundSource::Hooves {
+        let (joined, pieces) = with_pieces_in_footprint(&pts, animal, plane_c, params)?;
+        if pieces > 0 {
+            notes.push(format!(
+                "{pieces} piece(s) within the animal's footprint joined it ({} points in all)",
+                joined.len()
+            ));
+        }
+        joined
+    } else {
+        animal
+    };
     let ground_from_canon = ground_frame(&pts, &animal, plane_c);
     let world_from_ground = world_from_canon.compose(&ground_from_canon.inverse());
     let animal_g = animal
@@ -1339,6 +1360,64 @@ fn animal_with_pieces(
         out.extend_from_slice(c);
     }
     Ok(out)
+}
+
+/// How far (metres) a piece may reach past the animal's footprint box and top and still
+/// be a piece of it.
+const FOOTPRINT_MARGIN_M: f64 = 0.05;
+/// The least share of a piece's points inside the animal's footprint box.
+const FOOTPRINT_SHARE: f64 = 0.9;
+
+/// The animal `idx` on `plane` with the other clusters above the plane that are its
+/// pieces: within `hooves_join_m` of it, and with at least [`FOOTPRINT_SHARE`] of their
+/// points inside its box in the ground frame (x along its footprint's long axis; the
+/// box grown by [`FOOTPRINT_MARGIN_M`], up to its top). A gate or a person beside the
+/// animal stands mostly outside that box. Returns the points and the pieces joined.
+fn with_pieces_in_footprint(
+    pts: &[[f32; 3]],
+    idx: Vec<usize>,
+    plane: [f64; 4],
+    params: &ScanParams,
+) -> Result<(Vec<usize>, usize), ScanError> {
+    let ground = ground_frame(pts, &idx, plane);
+    let g = |i: usize| ground.apply(&to_f64(&pts[i]));
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for &i in &idx {
+        let q = g(i);
+        lo = lo.inf(&q);
+        hi = hi.sup(&q);
+    }
+    let m = FOOTPRINT_MARGIN_M;
+    let inside = |q: &Vector3<f64>| {
+        q.x >= lo.x - m && q.x <= hi.x + m && q.y >= lo.y - m && q.y <= hi.y + m && q.z <= hi.z + m
+    };
+    let mine: std::collections::HashSet<usize> = idx.iter().copied().collect();
+    let t = params.plane.distance_threshold_m;
+    let rest: Vec<usize> = (0..pts.len())
+        .filter(|i| !mine.contains(i) && g(*i).z > t)
+        .collect();
+    if rest.is_empty() {
+        return Ok((idx, 0));
+    }
+    let sub: Vec<[f32; 3]> = rest.iter().map(|&i| pts[i]).collect();
+    let body: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
+    let tree = PointTree::new(&body);
+    let reach = (params.hooves_join_m * params.hooves_join_m) as f32;
+    let mut out = idx;
+    let mut pieces = 0;
+    for c in euclidean_clusters(&sub, &params.cluster)?.clusters {
+        let c: Vec<usize> = c.into_iter().map(|i| rest[i]).collect();
+        let within = c.iter().filter(|&&i| inside(&g(i))).count();
+        let near = c
+            .iter()
+            .any(|&i| tree.nearest_one(&pts[i]).is_some_and(|(_, d2)| d2 <= reach));
+        if near && within as f64 >= FOOTPRINT_SHARE * c.len() as f64 {
+            out.extend_from_slice(&c);
+            pieces += 1;
+        }
+    }
+    Ok((out, pieces))
 }
 
 /// The floor: the best-supported candidate plane the animal stands on.
