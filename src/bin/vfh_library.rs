@@ -44,7 +44,8 @@ const DEFAULT_MESH: &str = "tests/data/animals/dairy_cow.ply";
 
 const USAGE: &str = "\
 usage:
-  vfh_library build -o LIB [--model MODEL] [--sim [--scenes N] [--seed S]] [--normal-radius R]
+  vfh_library build -o LIB [--model MODEL [--model-trees T] [--model-depth D]]
+                    [--sim [--scenes N] [--model-scenes M] [--seed S]] [--normal-radius R]
                     [--viewpoint x,y,z] [SPECIES/CLASS=PATH ...]
   vfh_library info LIB
   vfh_library signature CLOUD [--viewpoint x,y,z] [--normal-radius R]
@@ -71,9 +72,11 @@ build     makes a library file (format: livestock_perception/vfh_library version
           origin of their frame, as PCL assumes).
           --model MODEL: also trains the animal model (boosted trees, format
           livestock_perception/boosted_trees version 1, see the classify::boost docs)
-          on the same clusters, animal against everything else, and writes it to MODEL.
-          The shipped library and model: vfh_library build --sim
-          -o models/vfh_library.txt --model models/vfh_model.txt
+          on the same clusters, animal against everything else, and writes it to MODEL
+          (T trees of depth D, default 100 and 5). --model-scenes M: the model learns
+          the clusters of the first M simulated scenes (default N), the library keeps
+          the first N. The shipped library and model: vfh_library build --sim
+          -o models/vfh_library.txt --model models/vfh_model.txt --model-scenes 600
 info      format, version, normal radius, entries by class and species.
 signature prints the 308 values of a cloud's VFH (PCL's VFHSignature308, PCL's
           defaults), with the normals in its normal_x/normal_y/normal_z fields as PCL
@@ -202,12 +205,13 @@ fn species_name(s: Species) -> &'static str {
     }
 }
 
-/// Labelled simulated clusters of `scenes` scenes per species and trunk from `seed`.
-/// The library entries of the simulated scenes, and the animal model's training samples
-/// (features, is the animal) of the same clusters.
+/// Labelled simulated clusters of scenes per species and trunk from `seed`: the library
+/// entries of the first `scenes`, and the animal model's training samples (features, is
+/// the animal) of the clusters of the first `model_scenes`.
 /// `sample_points`: the classifier's, whose ranking signatures the model is fed.
 fn sim_entries(
     scenes: u64,
+    model_scenes: u64,
     seed: u64,
     radius: f64,
     sample_points: usize,
@@ -216,7 +220,7 @@ fn sim_entries(
     let mut samples = Vec::new();
     for species in [Species::Cattle, Species::Sheep] {
         for trunk in Trunk::ALL {
-            for index in 0..scenes {
+            for index in 0..scenes.max(model_scenes) {
                 let d = draw(species, trunk, seed, index);
                 let frame = match simulate(&d) {
                     Ok(f) => f,
@@ -250,17 +254,22 @@ fn sim_entries(
                         continue;
                     };
                     let shape = shape_features(&points);
-                    samples.push((
-                        cluster_model_features(
-                            &points,
-                            frame.viewpoint,
-                            radius,
-                            sample_points,
-                            &shape,
-                            &sig,
-                        )?,
-                        t.class == ANIMAL,
-                    ));
+                    if index < model_scenes {
+                        samples.push((
+                            cluster_model_features(
+                                &points,
+                                frame.viewpoint,
+                                radius,
+                                sample_points,
+                                &shape,
+                                &sig,
+                            )?,
+                            t.class == ANIMAL,
+                        ));
+                    }
+                    if index >= scenes {
+                        continue;
+                    }
                     entries.push(Entry {
                         species: t.species.map(|s| species_name(s).to_string()),
                         class: t.class.to_string(),
@@ -285,11 +294,10 @@ fn sim_entries(
 type Sample = (Vec<f32>, bool);
 
 /// Trains the animal model on `samples` and writes it to `out`.
-fn write_model(out: &str, samples: &[Sample]) -> Result<()> {
+fn write_model(out: &str, samples: &[Sample], params: &BoostParams) -> Result<()> {
     let t0 = Instant::now();
     let (x, y): (Vec<Vec<f32>>, Vec<bool>) = samples.iter().cloned().unzip();
-    let params = BoostParams::default();
-    let model = Model::train(&model_feature_names(), &x, &y, &params)
+    let model = Model::train(&model_feature_names(), &x, &y, params)
         .with_context(|| format!("training the animal model for {out}"))?;
     std::fs::write(out, model.to_text()).with_context(|| format!("writing {out}"))?;
     println!(
@@ -343,6 +351,9 @@ fn build_cmd(args: &[String]) -> Result<()> {
         &[
             "-o",
             "--model",
+            "--model-scenes",
+            "--model-trees",
+            "--model-depth",
             "--scenes",
             "--seed",
             "--normal-radius",
@@ -366,7 +377,8 @@ fn build_cmd(args: &[String]) -> Result<()> {
             bail!("--seed {seed}: seeds from {HELD_OUT_SEED} are held out for `confusion`");
         }
         let t0 = Instant::now();
-        let (e, s) = sim_entries(scenes, seed, radius, sample_points)?;
+        let model_scenes: u64 = a.number("--model-scenes", scenes)?;
+        let (e, s) = sim_entries(scenes, model_scenes, seed, radius, sample_points)?;
         entries.extend(e);
         samples.extend(s);
         eprintln!(
@@ -416,7 +428,13 @@ fn build_cmd(args: &[String]) -> Result<()> {
     std::fs::write(out, lib.to_text()).with_context(|| format!("writing {out}"))?;
     print_info(&lib, out);
     if let Some(model) = a.flags.get("--model") {
-        write_model(model, &samples)?;
+        let defaults = BoostParams::default();
+        let params = BoostParams {
+            trees: a.number("--model-trees", defaults.trees)?,
+            depth: a.number("--model-depth", defaults.depth)?,
+            ..defaults
+        };
+        write_model(model, &samples, &params)?;
     }
     Ok(())
 }

@@ -32,8 +32,9 @@ use thiserror::Error;
 pub const DEFAULT_LIBRARY: &str = include_str!("../../models/vfh_library.txt");
 
 /// The animal model shipped in the repository (`models/vfh_model.txt`, boosted trees over
-/// [`model_feature_names`], trained on the shipped library's scenes), compiled in: what
-/// `model_file: ""` means. Rebuilt with the library (`vfh_library build --sim --model`).
+/// [`model_feature_names`], trained on the clusters of the shipped library's scenes and
+/// of 500 more of the same seed), compiled in: what `model_file: ""` means. Rebuilt with
+/// the library (`vfh_library build --sim --model FILE --model-scenes 600`).
 pub const DEFAULT_MODEL: &str = include_str!("../../models/vfh_model.txt");
 
 /// Classifier parameters.
