@@ -43,16 +43,19 @@ pub fn without_strays(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     if points.len() < 3 {
         return points.to_vec();
     }
-    let nearest: Vec<f64> = points
+    let flat: Vec<[f32; 3]> = points
         .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            points
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
-                .fold(f64::INFINITY, f64::min)
+        .map(|p| [p[0] as f32, p[1] as f32, 0.0])
+        .collect();
+    let tree = crate::spatial::PointTree::new(&flat);
+    // The second nearest of each point is the nearest other (the first is itself, or a
+    // point at the same place).
+    let nearest: Vec<f64> = flat
+        .iter()
+        .map(|p| {
+            tree.nearest_k(p, 2)
+                .get(1)
+                .map_or(f64::INFINITY, |&(_, d2)| f64::from(d2).sqrt())
         })
         .collect();
     let mut sorted = nearest.clone();
