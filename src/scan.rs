@@ -1344,13 +1344,7 @@ fn animal_with_pieces(
     params: &ScanParams,
 ) -> Result<Vec<usize>, ScanError> {
     let (clusters, k) = animal_cluster(pts, idx, params)?;
-    let body: Vec<[f32; 3]> = clusters[k].iter().map(|&i| pts[i]).collect();
-    let tree = PointTree::new(&body);
-    let reach = (params.hooves_join_m * params.hooves_join_m) as f32;
-    let near = |c: &Vec<usize>| {
-        c.iter()
-            .any(|&i| tree.nearest_one(&pts[i]).is_some_and(|(_, d2)| d2 <= reach))
-    };
+    let near = near_the_animal(pts, &clusters[k], params);
     let mut out = clusters[k].clone();
     for (_, c) in clusters
         .iter()
@@ -1360,6 +1354,21 @@ fn animal_with_pieces(
         out.extend_from_slice(c);
     }
     Ok(out)
+}
+
+/// Whether a cluster comes within `hooves.join_tolerance` of the animal `idx`.
+fn near_the_animal<'a>(
+    pts: &'a [[f32; 3]],
+    idx: &[usize],
+    params: &ScanParams,
+) -> impl Fn(&Vec<usize>) -> bool + 'a {
+    let body: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
+    let tree = PointTree::new(&body);
+    let reach = (params.hooves_join_m * params.hooves_join_m) as f32;
+    move |c: &Vec<usize>| {
+        c.iter()
+            .any(|&i| tree.nearest_one(&pts[i]).is_some_and(|(_, d2)| d2 <= reach))
+    }
 }
 
 /// How far (metres) a piece may reach past the animal's footprint box and top and still
@@ -1380,13 +1389,12 @@ fn with_pieces_in_footprint(
     params: &ScanParams,
 ) -> Result<(Vec<usize>, usize), ScanError> {
     let ground = ground_frame(pts, &idx, plane);
-    let g = |i: usize| ground.apply(&to_f64(&pts[i]));
+    let g: Vec<Vector3<f64>> = pts.iter().map(|p| ground.apply(&to_f64(p))).collect();
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
     for &i in &idx {
-        let q = g(i);
-        lo = lo.inf(&q);
-        hi = hi.sup(&q);
+        lo = lo.inf(&g[i]);
+        hi = hi.sup(&g[i]);
     }
     let m = FOOTPRINT_MARGIN_M;
     let inside = |q: &Vector3<f64>| {
@@ -1395,24 +1403,19 @@ fn with_pieces_in_footprint(
     let mine: std::collections::HashSet<usize> = idx.iter().copied().collect();
     let t = params.plane.distance_threshold_m;
     let rest: Vec<usize> = (0..pts.len())
-        .filter(|i| !mine.contains(i) && g(*i).z > t)
+        .filter(|i| !mine.contains(i) && g[*i].z > t)
         .collect();
     if rest.is_empty() {
         return Ok((idx, 0));
     }
     let sub: Vec<[f32; 3]> = rest.iter().map(|&i| pts[i]).collect();
-    let body: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
-    let tree = PointTree::new(&body);
-    let reach = (params.hooves_join_m * params.hooves_join_m) as f32;
+    let near = near_the_animal(pts, &idx, params);
     let mut out = idx;
     let mut pieces = 0;
     for c in euclidean_clusters(&sub, &params.cluster)?.clusters {
         let c: Vec<usize> = c.into_iter().map(|i| rest[i]).collect();
-        let within = c.iter().filter(|&&i| inside(&g(i))).count();
-        let near = c
-            .iter()
-            .any(|&i| tree.nearest_one(&pts[i]).is_some_and(|(_, d2)| d2 <= reach));
-        if near && within as f64 >= FOOTPRINT_SHARE * c.len() as f64 {
+        let within = c.iter().filter(|&&i| inside(&g[i])).count();
+        if within as f64 >= FOOTPRINT_SHARE * c.len() as f64 && near(&c) {
             out.extend_from_slice(&c);
             pieces += 1;
         }
