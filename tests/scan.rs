@@ -358,12 +358,7 @@ fn rig_measures_the_same_in_any_world_frame() -> Result<()> {
     let (views, truth) = rig("cattle", "bull", 4)?;
     let params = ScanParams::default();
     let dir = tmp()?;
-    let barn = scan_files(
-        &write_views(dir.path(), &views, &Rigid::identity())?,
-        Species::Cattle,
-        GroundHint::None,
-        &params,
-    )?;
+    let barn = floored(dir.path(), &views, Species::Cattle, &params)?;
     let b = barn.body_size();
     assert_eq!(barn.grounded.source, GroundSource::Floor);
     assert_eq!(b.num_views, 3);
@@ -523,6 +518,22 @@ fn floorless_bull_and_lamb_stand_level() -> Result<()> {
     Ok(())
 }
 
+/// `views` written in the barn frame (PCD + pose files in `dir`) and scanned with their
+/// floor, as the rig records them.
+fn floored(
+    dir: &Path,
+    views: &[View],
+    species: Species,
+    params: &ScanParams,
+) -> Result<ScanResult> {
+    Ok(scan_files(
+        &write_views(dir, views, &Rigid::identity())?,
+        species,
+        GroundHint::None,
+        params,
+    )?)
+}
+
 /// The animal points of `views`, fused in `world_from_barn`, written as an Open3D-style
 /// PLY file `name` in `dir` and scanned as one cloud without pose or ground hint.
 fn scan_fused(
@@ -578,12 +589,7 @@ fn floorless_bull_is_measured_whole_in_a_frame_where_it_splits() -> Result<()> {
 fn the_animals_pieces_on_a_floor_join_it() -> Result<()> {
     let (views, truth) = rig("cattle", "bull", 4)?;
     let dir = tmp()?;
-    let r = scan_files(
-        &write_views(dir.path(), &views, &Rigid::identity())?,
-        Species::Cattle,
-        GroundHint::None,
-        &ScanParams::default(),
-    )?;
+    let r = floored(dir.path(), &views, Species::Cattle, &ScanParams::default())?;
     assert_eq!(r.grounded.source, GroundSource::Floor);
     assert!(
         r.measurement
@@ -614,12 +620,7 @@ fn the_animals_pieces_on_a_floor_join_it() -> Result<()> {
 fn a_mixed_pixel_under_the_chest_does_not_widen_the_girth() -> Result<()> {
     let (views, truth) = rig("sheep", "ram", 6)?;
     let dir = tmp()?;
-    let r = scan_files(
-        &write_views(dir.path(), &views, &Rigid::identity())?,
-        Species::Sheep,
-        GroundHint::None,
-        &ScanParams::default(),
-    )?;
+    let r = floored(dir.path(), &views, Species::Sheep, &ScanParams::default())?;
     let b = r.body_size();
     let err = |got: f64, want: f64| 100.0 * (got - want).abs() / want;
     assert!(
@@ -733,12 +734,7 @@ fn no_legs_no_floor_measures_with_ground_given() -> Result<()> {
     let (path, world_from_barn) = legless(dir.path())?;
     let (views, truth) = rig("cattle", "bull", 4)?;
     let params = ScanParams::default();
-    let with_floor = scan_files(
-        &write_views(dir.path(), &views, &Rigid::identity())?,
-        Species::Cattle,
-        GroundHint::None,
-        &params,
-    )?;
+    let with_floor = floored(dir.path(), &views, Species::Cattle, &params)?;
     let floor = world_floor(&world_from_barn);
     let input = ScanInput {
         cloud: path.clone(),
@@ -1007,12 +1003,7 @@ fn floorless_table() -> Result<()> {
         let name = if build.is_empty() { "mesh cow" } else { build };
         let (views, truth) = rig_with(species, build, seed, &extra)?;
         let dir = tmp()?;
-        let with_floor = scan_files(
-            &write_views(dir.path(), &views, &Rigid::identity())?,
-            sp,
-            GroundHint::None,
-            &params,
-        )?;
+        let with_floor = floored(dir.path(), &views, sp, &params)?;
         let show = |label: &str, r: &Result<ScanResult, _>| match r {
             Ok(r) => {
                 let r: &ScanResult = r;
