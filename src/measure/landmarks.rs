@@ -35,7 +35,8 @@ use super::profile::{
     Column, Sz,
 };
 use super::section::{
-    convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter, without_strays,
+    convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter, untapered,
+    without_strays,
 };
 use super::{
     weight, BodyAxis, Landmark, Landmarks, MeasureError, MeasureParams, Measurement, SectionLoop,
@@ -637,13 +638,14 @@ pub fn measure_points(
         } else {
             0.5 * h[2]
         };
-        let slab: Vec<[f64; 2]> = without_strays(
-            &body
-                .iter()
-                .filter(|p| (p[0] - h[0]).abs() <= half && p[2] > floor)
-                .map(|p| [p[1], p[2]])
-                .collect::<Vec<_>>(),
-        );
+        // The rump narrows behind the hips: the slab is read as its section at them.
+        let slab3: Vec<Sz> = body
+            .iter()
+            .filter(|p| (p[0] - h[0]).abs() <= half && p[2] > floor)
+            .copied()
+            .collect();
+        let flat: Vec<[f64; 2]> = slab3.iter().map(|p| [p[1], p[2]]).collect();
+        let slab: Vec<[f64; 2]> = without_strays(&untapered(&slab3, h[0], side_cap(&flat)));
         if slab.len() >= MIN_SECTION_POINTS {
             let cover = coverage(&slab);
             let sides = side_extremes(&slab, side_cap(&slab));

@@ -153,7 +153,7 @@ mod tests {
 /// Least squares with `basis(p)` rows, trimmed: after a first fit, points whose residual
 /// exceeds 2.5 robust standard deviations (1.4826 MAD) are dropped and the fit repeated.
 /// `None` when fewer points than unknowns remain or the system is singular.
-fn trimmed_fit<const N: usize>(
+pub(super) fn trimmed_fit<const N: usize>(
     rows: &[([f64; N], f64)],
 ) -> Option<(nalgebra::SVector<f64, N>, Vec<bool>)> {
     use nalgebra::{SMatrix, SVector};

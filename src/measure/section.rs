@@ -28,6 +28,8 @@ pub const TOP_BAND: f64 = 0.08;
 
 pub use crate::geometry::convex_hull;
 
+use super::profile::{kth_largest, kth_smallest, trimmed_fit, Sz};
+
 /// A section point whose nearest other point lies farther than this many times the
 /// section's median nearest-point distance, and farther than [`STRAY_MIN_M`], is a stray.
 pub const STRAY_SPACINGS: f64 = 6.0;
@@ -67,6 +69,56 @@ pub fn without_strays(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
         .zip(&nearest)
         .filter(|(_, d)| **d <= limit)
         .map(|(p, _)| *p)
+        .collect()
+}
+
+/// A slab's points `[s, t, z]` as its section at `s0`, in `(t, z)`: each side's taper
+/// along the axis taken out. Each side wall's cap (the points within `cap` of its
+/// lateral extreme) is fitted as `t = a + b (s - s0) + c dz + d dz^2`, and the side's
+/// points are moved by `-b (s - s0)`, scaled by their share of the side's half width
+/// (the section shrinks or grows about its middle). The hull of a thick slab across a
+/// trunk that narrows is that of its wide end: a lamb's rump slab, 48 mm thick where
+/// the width fell by 0.47 m per metre, was read 2.7 % wide. A side whose cap is too
+/// small to fit (fewer than eight points) or spans too little of the slab (under half
+/// its length) keeps its points as they are.
+pub fn untapered(points: &[Sz], s0: f64, cap: f64) -> Vec<[f64; 2]> {
+    let t = || points.iter().map(|p| p[1]);
+    let (lo, hi) = (kth_smallest(t(), 2), kth_largest(t(), 2));
+    let mid = 0.5 * (lo + hi);
+    let s = || points.iter().map(|p| p[0]);
+    let length = kth_largest(s(), 2) - kth_smallest(s(), 2);
+    // Outward slope of each side: [right (t < mid), left].
+    let slope = |side: f64| -> f64 {
+        let out = |p: &Sz| side * (p[1] - mid);
+        let extreme = kth_largest(points.iter().map(out), 2);
+        let cap_pts: Vec<&Sz> = points.iter().filter(|p| out(p) >= extreme - cap).collect();
+        if cap_pts.len() < 8 {
+            return 0.0;
+        }
+        let cs = || cap_pts.iter().map(|p| p[0]);
+        if kth_largest(cs(), 1) - kth_smallest(cs(), 1) < 0.5 * length {
+            return 0.0;
+        }
+        let z0 = cap_pts.iter().map(|p| p[2]).sum::<f64>() / cap_pts.len() as f64;
+        let rows: Vec<([f64; 4], f64)> = cap_pts
+            .iter()
+            .map(|p| {
+                let dz = p[2] - z0;
+                ([1.0, p[0] - s0, dz, dz * dz], out(p))
+            })
+            .collect();
+        trimmed_fit::<4>(&rows).map_or(0.0, |(c, _)| c[1])
+    };
+    let slopes = [slope(-1.0), slope(1.0)];
+    let half = 0.5 * (hi - lo);
+    points
+        .iter()
+        .map(|p| {
+            let side = usize::from(p[1] > mid);
+            let share = ((p[1] - mid).abs() / half.max(1e-9)).min(1.0);
+            let sign = if side == 1 { 1.0 } else { -1.0 };
+            [p[1] - sign * share * slopes[side] * (p[0] - s0), p[2]]
+        })
         .collect()
 }
 
@@ -355,6 +407,45 @@ pub fn smooth_perimeter(points: &[[f64; 2]]) -> Option<(f64, Vec<[f64; 2]>)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An elliptic trunk slab 48 mm thick at `s0 = 0`, its half width `0.15 - taper s`,
+    /// half height 0.2, centred at t = 0.01, z = 1.
+    fn tapered_slab(taper: f64) -> Vec<Sz> {
+        let mut pts = Vec::new();
+        for i in 0..=12 {
+            let s = -0.024 + 0.004 * f64::from(i);
+            let a = 0.15 - taper * s;
+            for k in 0..120 {
+                let w = std::f64::consts::TAU * f64::from(k) / 120.0;
+                pts.push([s, 0.01 + a * w.cos(), 1.0 + 0.2 * w.sin()]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn a_tapering_slab_is_read_at_its_middle() {
+        let width = |pts: &[[f64; 2]]| {
+            let t = || pts.iter().map(|p| p[0]);
+            t().fold(f64::NEG_INFINITY, f64::max) - t().fold(f64::INFINITY, f64::min)
+        };
+        for taper in [0.0, 0.25, -0.4] {
+            let slab = tapered_slab(taper);
+            let raw: Vec<[f64; 2]> = slab.iter().map(|p| [p[1], p[2]]).collect();
+            let read = untapered(&slab, 0.0, 0.15 * 0.15);
+            // The raw hull is that of the slab's wide end; the untapered one the middle's.
+            assert!(
+                (width(&raw) - (0.3 + 2.0 * 0.024 * taper.abs())).abs() < 1e-6,
+                "taper {taper}: raw {}",
+                width(&raw)
+            );
+            assert!(
+                (width(&read) - 0.3).abs() < 5e-4,
+                "taper {taper}: {}",
+                width(&read)
+            );
+        }
+    }
 
     fn ellipse(a: f64, b: f64, n: usize, from: f64, to: f64) -> Vec<[f64; 2]> {
         (0..n)
