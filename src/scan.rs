@@ -71,7 +71,8 @@ use crate::measure::{self, MeasureError, MeasureParams, Measurement, Species};
 use crate::msg::{BodySize, Header, Time};
 use crate::params::{ParamError, ParamSpec, ParamValue, Params};
 use crate::segment::{
-    euclidean_clusters, fit_plane, AxisConstraint, ClusterError, ClusterParams, RansacParams,
+    euclidean_clusters, fit_plane, join_pieces, AxisConstraint, ClusterError, ClusterParams,
+    PieceParams, RansacParams,
 };
 use crate::spatial::PointTree;
 use crate::stance::{by_symmetry, on_soles, standing_plane, StanceParams};
@@ -1371,17 +1372,11 @@ fn near_the_animal<'a>(
     }
 }
 
-/// How far (metres) a piece may reach past the animal's footprint box and top and still
-/// be a piece of it.
-const FOOTPRINT_MARGIN_M: f64 = 0.05;
-/// The least share of a piece's points inside the animal's footprint box.
-const FOOTPRINT_SHARE: f64 = 0.9;
-
 /// The animal `idx` on `plane` with the other clusters above the plane that are its
-/// pieces: within `hooves_join_m` of it, and with at least [`FOOTPRINT_SHARE`] of their
-/// points inside its box in the ground frame (x along its footprint's long axis; the
-/// box grown by [`FOOTPRINT_MARGIN_M`], up to its top). A gate or a person beside the
-/// animal stands mostly outside that box. Returns the points and the pieces joined.
+/// pieces ([`crate::segment::join_pieces`] in the ground frame, x along its footprint's
+/// long axis: within `hooves_join_m` of it, directly or through pieces that joined,
+/// and mostly inside its footprint box; a gate or a person beside the animal stands
+/// mostly outside it). Returns the points and the pieces joined.
 fn with_pieces_in_footprint(
     pts: &[[f32; 3]],
     idx: Vec<usize>,
@@ -1389,38 +1384,32 @@ fn with_pieces_in_footprint(
     params: &ScanParams,
 ) -> Result<(Vec<usize>, usize), ScanError> {
     let ground = ground_frame(pts, &idx, plane);
-    let g: Vec<Vector3<f64>> = pts.iter().map(|p| ground.apply(&to_f64(p))).collect();
-    let mut lo = Vector3::repeat(f64::INFINITY);
-    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for &i in &idx {
-        lo = lo.inf(&g[i]);
-        hi = hi.sup(&g[i]);
-    }
-    let m = FOOTPRINT_MARGIN_M;
-    let inside = |q: &Vector3<f64>| {
-        q.x >= lo.x - m && q.x <= hi.x + m && q.y >= lo.y - m && q.y <= hi.y + m && q.z <= hi.z + m
-    };
+    let g: Vec<[f32; 3]> = pts
+        .iter()
+        .map(|p| {
+            let q = ground.apply(&to_f64(p));
+            [q.x as f32, q.y as f32, q.z as f32]
+        })
+        .collect();
     let mine: std::collections::HashSet<usize> = idx.iter().copied().collect();
     let t = params.plane.distance_threshold_m;
     let rest: Vec<usize> = (0..pts.len())
-        .filter(|i| !mine.contains(i) && g[*i].z > t)
+        .filter(|i| !mine.contains(i) && f64::from(g[*i][2]) > t)
         .collect();
     if rest.is_empty() {
         return Ok((idx, 0));
     }
     let sub: Vec<[f32; 3]> = rest.iter().map(|&i| pts[i]).collect();
-    let near = near_the_animal(pts, &idx, params);
-    let mut out = idx;
-    let mut pieces = 0;
-    for c in euclidean_clusters(&sub, &params.cluster)?.clusters {
-        let c: Vec<usize> = c.into_iter().map(|i| rest[i]).collect();
-        let within = c.iter().filter(|&&i| inside(&g[i])).count();
-        if within as f64 >= FOOTPRINT_SHARE * c.len() as f64 && near(&c) {
-            out.extend_from_slice(&c);
-            pieces += 1;
-        }
-    }
-    Ok((out, pieces))
+    let others: Vec<Vec<usize>> = euclidean_clusters(&sub, &params.cluster)?
+        .clusters
+        .into_iter()
+        .map(|c| c.into_iter().map(|i| rest[i]).collect())
+        .collect();
+    let pieces = PieceParams {
+        join_m: params.hooves_join_m,
+        ..PieceParams::default()
+    };
+    Ok(join_pieces(&g, &idx, &others, &pieces))
 }
 
 /// The floor: the best-supported candidate plane the animal stands on.

@@ -7,6 +7,7 @@
 //! | ground plane | [`ransac`] | `RandomSampleConsensus` + `SACMODEL_PERPENDICULAR_PLANE`, `refineModel` |
 //! | walls (`plane.extra_planes`) | [`ransac`] | the same with `SACMODEL_PARALLEL_PLANE` |
 //! | clusters | [`cluster`] | `EuclideanClusterExtraction` (the same partition) |
+//! | an object's pieces (for the measurer's input, not the segmenter's output) | [`pieces`] | none |
 //!
 //! # The ground-aligned frame (`ground_frame_id`, default `ground`)
 //!
@@ -37,6 +38,7 @@
 //! error ([`SegmentError`]): the node logs it as a warning and publishes nothing for it.
 
 pub mod cluster;
+pub mod pieces;
 pub mod ransac;
 
 use crate::cloud::{Cloud, CloudError, Field};
@@ -45,6 +47,7 @@ use crate::params::{
 };
 pub use cluster::{euclidean_clusters, ClusterError, ClusterParams, Clusters};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+pub use pieces::{join_pieces, PieceParams};
 pub use ransac::{fit_plane, least_squares_plane, AxisConstraint, PlaneFit, RansacParams, Refit};
 use thiserror::Error;
 

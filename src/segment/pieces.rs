@@ -1,0 +1,222 @@
+//! The pieces of one object that the clustering split apart: a rail of a crush or a
+//! stall bar between an animal and the camera leaves it in strips, a near leg hides
+//! the middle of the far one. Each strip is its own Euclidean cluster, and the largest
+//! alone is a band of the animal (in a crush, the back above the top rail: every height
+//! and width wrong).
+//!
+//! [`join_pieces`] takes an object's cluster (the animal's largest piece, in a
+//! ground-aligned frame) and adds every other cluster that lies within its footprint
+//! and comes near it, as a tape would go round the strips a rail leaves: the piece
+//! must come within `join_m` of the object's points (joined pieces count, so the strips
+//! join one after another) and have at least `share` of its points inside the object's
+//! footprint: the box of its ground projection along the projection's principal axes,
+//! grown by `margin_m`, up to its top plus `margin_m`. The rails themselves run past the
+//! animal's ends and stand beside its flanks, a person or a gate beside it stands mostly
+//! outside the box: neither joins.
+
+use crate::spatial::PointTree;
+
+/// How pieces join an object.
+///
+/// | field | default | meaning |
+/// |---|---|---|
+/// | `join_m` | 0.12 | a piece comes within this distance (m) of the object |
+/// | `margin_m` | 0.05 | the footprint box grown by this (m) on every side and over the top |
+/// | `share` | 0.9 | least share of a piece's points inside the box |
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PieceParams {
+    pub join_m: f64,
+    pub margin_m: f64,
+    pub share: f64,
+}
+
+impl Default for PieceParams {
+    fn default() -> Self {
+        PieceParams {
+            join_m: 0.12,
+            margin_m: 0.05,
+            share: 0.9,
+        }
+    }
+}
+
+/// The footprint box of an object's points: their ground projection (x, y) along its
+/// principal axes, and their top.
+struct Footprint {
+    centre: [f64; 2],
+    axis: [f64; 2],
+    lo: [f64; 2],
+    hi: [f64; 2],
+    top: f64,
+}
+
+impl Footprint {
+    fn of(points: &[[f32; 3]], idx: &[usize]) -> Option<Footprint> {
+        let n = idx.len() as f64;
+        if idx.is_empty() {
+            return None;
+        }
+        let xy = |i: usize| [f64::from(points[i][0]), f64::from(points[i][1])];
+        let mut centre = [0.0; 2];
+        for &i in idx {
+            let p = xy(i);
+            centre = [centre[0] + p[0] / n, centre[1] + p[1] / n];
+        }
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for &i in idx {
+            let p = xy(i);
+            let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
+            sxx += dx * dx;
+            sxy += dx * dy;
+            syy += dy * dy;
+        }
+        // The major axis of the 2 x 2 covariance.
+        let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        let axis = [angle.cos(), angle.sin()];
+        let mut fp = Footprint {
+            centre,
+            axis,
+            lo: [f64::INFINITY; 2],
+            hi: [f64::NEG_INFINITY; 2],
+            top: f64::NEG_INFINITY,
+        };
+        for &i in idx {
+            let u = fp.local(&points[i]);
+            fp.lo = [fp.lo[0].min(u[0]), fp.lo[1].min(u[1])];
+            fp.hi = [fp.hi[0].max(u[0]), fp.hi[1].max(u[1])];
+            fp.top = fp.top.max(f64::from(points[i][2]));
+        }
+        fp.top.is_finite().then_some(fp)
+    }
+
+    /// A point's ground projection along the box's axes.
+    fn local(&self, p: &[f32; 3]) -> [f64; 2] {
+        let (dx, dy) = (
+            f64::from(p[0]) - self.centre[0],
+            f64::from(p[1]) - self.centre[1],
+        );
+        [
+            dx * self.axis[0] + dy * self.axis[1],
+            -dx * self.axis[1] + dy * self.axis[0],
+        ]
+    }
+
+    fn holds(&self, p: &[f32; 3], margin: f64) -> bool {
+        let u = self.local(p);
+        (0..2).all(|k| u[k] >= self.lo[k] - margin && u[k] <= self.hi[k] + margin)
+            && f64::from(p[2]) <= self.top + margin
+    }
+}
+
+/// `object` (indices into `points`, a ground-aligned frame: z up) with the clusters of
+/// `others` that are its pieces (see the module docs), and how many joined. The
+/// object's own points come first, then each piece's in the order they joined.
+pub fn join_pieces(
+    points: &[[f32; 3]],
+    object: &[usize],
+    others: &[Vec<usize>],
+    params: &PieceParams,
+) -> (Vec<usize>, usize) {
+    let mut out = object.to_vec();
+    let Some(footprint) = Footprint::of(points, object) else {
+        return (out, 0);
+    };
+    // Only the clusters mostly inside the footprint can join; each is asked whether it
+    // comes near the object as it has grown, until none does.
+    let mut waiting: Vec<&Vec<usize>> = others
+        .iter()
+        .filter(|c| {
+            let inside = c
+                .iter()
+                .filter(|&&i| footprint.holds(&points[i], params.margin_m))
+                .count();
+            !c.is_empty() && inside as f64 >= params.share * c.len() as f64
+        })
+        .collect();
+    let reach = (params.join_m * params.join_m) as f32;
+    let mut joined = 0;
+    loop {
+        let body: Vec<[f32; 3]> = out.iter().map(|&i| points[i]).collect();
+        let tree = PointTree::new(&body);
+        let (near, far): (Vec<&Vec<usize>>, Vec<&Vec<usize>>) =
+            waiting.into_iter().partition(|c| {
+                c.iter().any(|&i| {
+                    tree.nearest_one(&points[i])
+                        .is_some_and(|(_, d2)| d2 <= reach)
+                })
+            });
+        if near.is_empty() {
+            return (out, joined);
+        }
+        for c in near {
+            out.extend_from_slice(c);
+            joined += 1;
+        }
+        waiting = far;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A box of points `lo..hi` on a 2 cm grid (its surface and inside), as indices
+    /// appended to `points`.
+    fn block(points: &mut Vec<[f32; 3]>, lo: [f32; 3], hi: [f32; 3]) -> Vec<usize> {
+        let mut idx = Vec::new();
+        let step = 0.02;
+        let n = |k: usize| ((hi[k] - lo[k]) / step).round() as usize;
+        for i in 0..=n(0) {
+            for j in 0..=n(1) {
+                for l in 0..=n(2) {
+                    idx.push(points.len());
+                    points.push([
+                        lo[0] + step * i as f32,
+                        lo[1] + step * j as f32,
+                        lo[2] + step * l as f32,
+                    ]);
+                }
+            }
+        }
+        idx
+    }
+
+    #[test]
+    fn strips_join_one_after_another_and_a_rail_beside_them_does_not() {
+        let mut pts = Vec::new();
+        // A trunk in three strips 8 cm apart (two rails' shadows), the top one largest.
+        let top = block(&mut pts, [-0.8, -0.25, 1.0], [0.8, 0.25, 1.3]);
+        let middle = block(&mut pts, [-0.8, -0.25, 0.7], [0.8, 0.25, 0.92]);
+        let low = block(&mut pts, [-0.7, -0.2, 0.5], [0.7, 0.2, 0.62]);
+        // A rail beside the flank, running past both ends, 10 cm from the top strip.
+        let rail = block(&mut pts, [-1.2, 0.35, 1.0], [1.2, 0.37, 1.02]);
+        // A leg below the low strip, 15 cm under it: too far to join even through it.
+        let leg = block(&mut pts, [0.5, 0.1, 0.0], [0.54, 0.14, 0.35]);
+        let others = vec![middle.clone(), rail, low.clone(), leg];
+        let (joined, n) = join_pieces(&pts, &top, &others, &PieceParams::default());
+        assert_eq!(n, 2);
+        assert_eq!(joined.len(), top.len() + middle.len() + low.len());
+        // The low strip is more than join_m from the top one: it joined through the
+        // middle one.
+        let (alone, m) = join_pieces(&pts, &top, &others[2..], &PieceParams::default());
+        assert_eq!((alone.len(), m), (top.len(), 0));
+    }
+
+    #[test]
+    fn nothing_to_join_gives_the_object_back() {
+        let mut pts = Vec::new();
+        let a = block(&mut pts, [0.0, 0.0, 0.5], [0.2, 0.2, 0.7]);
+        assert_eq!(
+            join_pieces(&pts, &a, &[], &PieceParams::default()),
+            (a.clone(), 0)
+        );
+        assert_eq!(
+            join_pieces(&pts, &[], std::slice::from_ref(&a), &PieceParams::default()),
+            (vec![], 0)
+        );
+        assert_eq!(
+            join_pieces(&pts, &a, &[vec![]], &PieceParams::default()),
+            (a, 0)
+        );
+    }
+}
