@@ -52,7 +52,9 @@ use crate::cloud::Cloud;
 use crate::filter::{Chain, CropParams, RangeCorrection, Stage, StatisticalParams, VoxelParams};
 use crate::measure::{measure, MeasureParams, Measurement};
 use crate::register::stitch::{SequenceParams, SequenceStitcher, ViewOutcome};
-use crate::segment::{clusters_cloud, segment, AxisConstraint, SegmentParams};
+use crate::segment::{
+    clusters_cloud, join_pieces, segment, AxisConstraint, PieceParams, SegmentParams,
+};
 use crate::species::Species;
 use std::fmt;
 use std::str::FromStr;
@@ -258,12 +260,18 @@ pub struct RangeSetup {
     /// How `frame` and `sequence` pick the animal's cluster among the segmenter's (the
     /// classifier by default; `rig` merges known poses and takes the largest).
     pub pick: Pick,
+    /// The animal stands in a crush (`camera::barn::add_crush`: side rails between it
+    /// and the side cameras); `frame` and `rig` only.
+    pub crush: bool,
 }
 
 /// The case's animal standing on a floor, alone, with its truth.
-fn standing_scene(case: &Case) -> Result<(Scene, Body, Truth), String> {
+fn standing_scene(case: &Case, range: &RangeSetup) -> Result<(Scene, Body, Truth), String> {
     let mut scene = Scene::new();
     scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
+    if range.crush {
+        crate::camera::barn::add_crush(&mut scene, &case.dims, &case.placement);
+    }
     let body = add_styled_animal(
         &mut scene,
         case.species,
@@ -350,7 +358,7 @@ pub fn run_with(
         return run_sequence(case, &Walk::of(case), params, range).map(|s| s.outcome);
     }
     let poses = cameras(mode, case.dims.withers_height);
-    let (scene, _, truth) = standing_scene(case)?;
+    let (scene, _, truth) = standing_scene(case, range)?;
     let renderer = Renderer::new(CameraModel::o3d303());
     let sensor = range.sensor();
     let mut merged: Vec<[f32; 3]> = Vec::new();
@@ -381,16 +389,49 @@ pub fn run_with(
             let clusters = clusters_cloud(&input, &seg, "ground").map_err(|e| e.to_string())?;
             let picked = pick_cluster(&clusters, &seg, range.pick)?;
             missed_frames += usize::from(picked.missed());
-            picked.points
+            match picked.label {
+                // With its pieces: the clusters cloud holds cluster 0's points first,
+                // then cluster 1's, ...
+                Some(label) => {
+                    let mut start = 0;
+                    let ranges: Vec<Vec<usize>> = seg
+                        .clusters
+                        .iter()
+                        .map(|c| {
+                            start += c.len();
+                            (start - c.len()..start).collect()
+                        })
+                        .collect();
+                    let mine = label as usize;
+                    let others: Vec<Vec<usize>> = ranges
+                        .iter()
+                        .enumerate()
+                        .filter(|(k, _)| *k != mine)
+                        .map(|(_, r)| r.clone())
+                        .collect();
+                    let (idx, _) = join_pieces(
+                        clusters.points(),
+                        &ranges[mine],
+                        &others,
+                        &PieceParams::default(),
+                    );
+                    idx.iter().map(|&i| clusters.points()[i]).collect()
+                }
+                None => picked.points,
+            }
         }
-        // The poses are known: the barn frame is the ground frame.
-        Mode::Rig => seg
-            .clusters
-            .first()
-            .ok_or("no cluster")?
-            .iter()
-            .map(|&i| input.points()[i])
-            .collect(),
+        // The poses are known: the barn frame is the ground frame. The largest cluster
+        // with its pieces (the strips a crush's rails leave).
+        Mode::Rig => {
+            let largest = seg.clusters.first().ok_or("no cluster")?;
+            let (idx, _) = join_pieces(
+                input.points(),
+                largest,
+                &seg.clusters[1..],
+                &PieceParams::default(),
+            );
+            idx.iter().map(|&i| input.points()[i]).collect()
+        }
     };
     let t0 = Instant::now();
     let measured = if missed_frames > 0 {
@@ -916,7 +957,7 @@ pub fn run_rig_refined(
     use crate::register::IcpParams;
     use nalgebra::Point3;
     let poses = cameras(Mode::Rig, case.dims.withers_height);
-    let (scene, body, truth) = standing_scene(case)?;
+    let (scene, body, truth) = standing_scene(case, range)?;
     let shapes: Vec<Shape> = body
         .parts
         .iter()

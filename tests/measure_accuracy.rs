@@ -75,6 +75,47 @@ fn the_rig_measures_cattle_and_sheep_within_budget() {
 
 /// The loft trunk family (superellipse sections along a curved dorsal line), built apart
 /// from the measurer and never tuned on.
+/// The animal in a crush (`accuracy --crush`): the side rails leave it in strips, which
+/// join the largest (`segment::join_pieces`). Body length is measured on 11 of the 18,
+/// 0.53 % mean (3 of 18, 1.67 %, with the largest strip alone). Not yet right: where a
+/// rail joins the animal's own cluster (flying pixels bridge the gap, or the animal
+/// touches it), the widths and the girth take it in (see the README), so only the heights
+/// and the length are held here.
+#[test]
+fn in_a_crush_the_rig_joins_the_strips_between_the_rails() {
+    let params = MeasureParams::default();
+    let setup = accuracy::RangeSetup {
+        crush: true,
+        ..Default::default()
+    };
+    let mut outcomes = Vec::new();
+    for (species, n) in [(Species::Cattle, 12), (Species::Sheep, 6)] {
+        for i in 0..n {
+            let case = accuracy::case(species, 20_261_215, i);
+            outcomes.push(accuracy::run_with(&case, Mode::Rig, &params, &setup).expect("runs"));
+        }
+    }
+    for d in stats(&outcomes) {
+        let (budget, most_nan) = match d.name {
+            "withers_height" | "back_height" => (0.01, 0),
+            "body_length" => (0.01, 9),
+            _ => continue,
+        };
+        assert!(
+            d.missing <= most_nan,
+            "{}: {} not measured",
+            d.name,
+            d.missing
+        );
+        assert!(
+            d.mean_abs() <= budget,
+            "{}: mean relative error {:.3}%",
+            d.name,
+            100.0 * d.mean_abs()
+        );
+    }
+}
+
 #[test]
 fn the_rig_measures_the_loft_trunk_family_within_budget() {
     let outcomes = run_trunk(Mode::Rig, Trunk::Loft, 8, 4, 4_242);

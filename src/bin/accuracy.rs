@@ -41,7 +41,7 @@ struct Options {
     pose_error: Option<accuracy::PoseError>,
 }
 
-const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ] [--pose-error M,DEG]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--pick classifier|largest] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --pose-error M,DEG  rig: the cameras after the first are this far (m) and turned (degrees) off their true poses, then ICP refines them (e.g. 0.015,1; without it the known poses are merged as they are)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it\n  --pick P         frame, sequence: the animal's cluster is the one the classifier accepts (classifier, default) or the largest (largest: no classifier); rig: always the largest";
+const USAGE: &str = "usage: accuracy --cattle N --sheep M --seed S [--mode frame|rig|sequence [--frames N] [--rate HZ] [--pose-error M,DEG]] [--trunk ellipsoids|loft] [--range-scale F [--calibrate]] [--pick classifier|largest] [--crush] [--verbose] [--ros-args -p measure.NAME:=VALUE ...]\n  --frames N, --rate HZ  sequence: views of the walk (default 15) and their frame rate (25)\n  --pose-error M,DEG  rig: the cameras after the first are this far (m) and turned (degrees) off their true poses, then ICP refines them (e.g. 0.015,1; without it the known poses are merged as they are)\n  --range-scale F  every camera's ranges are F times the true ones (ToF bias; 0.87 = 13 % short)\n  --calibrate      fit the range correction first (launch_configs/calibration_targets.yaml) and apply it\n  --pick P         frame, sequence: the animal's cluster is the one the classifier accepts (classifier, default) or the largest (largest: no classifier); rig: always the largest\n  --crush          frame, rig: the animal stands in a crush, side rails at 0.3, 0.6 and 0.9 of its withers height 0.15 m beside its barrel, between it and the side cameras";
 
 fn options() -> Result<Options, String> {
     let cl = args::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
@@ -114,6 +114,7 @@ fn options() -> Result<Options, String> {
                 }
             }
             "--calibrate" => o.calibrate = true,
+            "--crush" => o.range.crush = true,
             "--pick" => o.range.pick = value("classifier or largest")?.parse()?,
             "--trunk" => {
                 o.trunk = match value("ellipsoids or loft")?.as_str() {
@@ -125,6 +126,9 @@ fn options() -> Result<Options, String> {
             "-h" | "--help" => return Err(USAGE.into()),
             other => return Err(format!("unknown argument '{other}'\n{USAGE}")),
         }
+    }
+    if o.range.crush && o.mode == Mode::Sequence {
+        return Err("--crush: frame and rig mode only (the walk has no crush)".into());
     }
     if o.cattle + o.sheep == 0 {
         return Err(format!(
@@ -222,14 +226,15 @@ fn main() -> ExitCode {
         }
     }
     println!(
-        "accuracy: {} cattle + {} sheep, seed {}, mode {}, trunk {:?}, range scale {}{}",
+        "accuracy: {} cattle + {} sheep, seed {}, mode {}, trunk {:?}, range scale {}{}{}",
         o.cattle,
         o.sheep,
         o.seed,
         o.mode,
         o.trunk,
         o.range.range_scale.unwrap_or(1.0),
-        if o.calibrate { ", calibrated" } else { "" }
+        if o.calibrate { ", calibrated" } else { "" },
+        if o.range.crush { ", in a crush" } else { "" }
     );
     for (title, keep) in [
         ("all", None),

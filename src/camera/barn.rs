@@ -334,6 +334,60 @@ pub fn add_clutter(scene: &mut Scene, clutter: Clutter, species: Species, dims: 
     }
 }
 
+/// A cattle crush (squeeze chute) around a standing animal: a side panel each side,
+/// [`CRUSH_CLEARANCE_M`] beyond the barrel's widest point, running
+/// [`CRUSH_OVERHANG_M`] past the barrel at both ends, each a post at either end and
+/// rails at [`CRUSH_RAILS`] of the withers height. The rails cross the side cameras'
+/// view of the flanks and the legs: the animal is seen in strips.
+pub const CRUSH_CLEARANCE_M: f64 = 0.15;
+/// How far the crush's panels run past the barrel at each end, metres.
+pub const CRUSH_OVERHANG_M: f64 = 0.3;
+/// Heights of the crush's rails, fractions of the withers height.
+pub const CRUSH_RAILS: [f64; 3] = [0.3, 0.6, 0.9];
+/// Radii of the crush's posts and rails, metres.
+pub const CRUSH_POST_RADIUS_M: f64 = 0.05;
+pub const CRUSH_RAIL_RADIUS_M: f64 = 0.035;
+
+/// Adds a crush (see [`CRUSH_CLEARANCE_M`]) about the animal `dims` standing at
+/// `placement`, labelled [`Label::StallBar`].
+pub fn add_crush(scene: &mut Scene, dims: &AnimalDims, placement: &Placement) {
+    let (sin, cos) = placement.yaw_deg.to_radians().sin_cos();
+    // The animal's frame (x forward, y left) to the barn's.
+    let at = |x: f64, y: f64, z: f64| {
+        Vec3::new(
+            placement.x + cos * x - sin * y,
+            placement.y + sin * x + cos * y,
+            z,
+        )
+    };
+    let half = 0.5 * dims.body_length + CRUSH_OVERHANG_M;
+    let top = CRUSH_RAILS[CRUSH_RAILS.len() - 1] * dims.withers_height;
+    for side in [-1.0, 1.0] {
+        let y = side * (0.5 * dims.body_width + CRUSH_CLEARANCE_M);
+        for x in [-half, half] {
+            scene.add(
+                Shape::Cylinder {
+                    a: at(x, y, 0.0),
+                    b: at(x, y, top + CRUSH_POST_RADIUS_M),
+                    radius: CRUSH_POST_RADIUS_M,
+                },
+                Label::StallBar,
+            );
+        }
+        for f in CRUSH_RAILS {
+            let z = f * dims.withers_height;
+            scene.add(
+                Shape::Cylinder {
+                    a: at(-half, y, z),
+                    b: at(half, y, z),
+                    radius: CRUSH_RAIL_RADIUS_M,
+                },
+                Label::StallBar,
+            );
+        }
+    }
+}
+
 /// Adds a person standing at `(x, y)` (feet on the floor, facing -x), 1.75 m tall at
 /// `scale` 1 (every dimension scaled by `scale`).
 pub fn add_person(scene: &mut Scene, x: f64, y: f64, scale: f64) {
