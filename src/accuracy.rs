@@ -266,6 +266,10 @@ pub struct RangeSetup {
 }
 
 /// The case's animal standing on a floor, alone, with its truth.
+/// `rails.min_length` of the segmenter in a crush (`--crush`): its rails are taken out
+/// before the clusters ([`crate::segment::rails`]).
+pub const CRUSH_RAILS_MIN_LENGTH_M: f64 = 1.0;
+
 fn standing_scene(case: &Case, range: &RangeSetup) -> Result<(Scene, Body, Truth), String> {
     let mut scene = Scene::new();
     scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);
@@ -381,6 +385,10 @@ pub fn run_with(
             (Cloud::new(merged).with_header("barn", 0), p)
         }
     };
+    let mut seg_params = seg_params;
+    if range.crush {
+        seg_params.rails_min_length_m = CRUSH_RAILS_MIN_LENGTH_M;
+    }
     let seg = segment(&input, &seg_params).map_err(|e| e.to_string())?;
     let mut missed_frames = 0;
     let animal: Vec<[f32; 3]> = match mode {

@@ -75,14 +75,14 @@ fn the_rig_measures_cattle_and_sheep_within_budget() {
 
 /// The loft trunk family (superellipse sections along a curved dorsal line), built apart
 /// from the measurer and never tuned on.
-/// The animal in a crush (`accuracy --crush`): the side rails leave it in strips, which
-/// join the largest (`segment::join_pieces`). Body length is measured on 11 of the 18,
-/// 0.53 % mean (3 of 18, 1.67 %, with the largest strip alone). Not yet right: where a
-/// rail joins the animal's own cluster (flying pixels bridge the gap, or the animal
-/// touches it), the widths and the girth take it in (see the README), so only the heights
-/// and the length are held here.
+/// The animal in a crush (`accuracy --crush`): the segmenter takes the rails out
+/// (`segment::rails`, `rails.min_length` 1 m) and the strips they leave join the largest
+/// (`segment::join_pieces`). Seed 20261215: body length measured on 15 of 18 at 0.44 %,
+/// chest width 1.18 %, girth 0.98 %. Without the rails taken out the rails that came
+/// within the cluster tolerance were read as flanks (chest width 11.4 %, girth 6.7 %,
+/// body length on 11); without the join, body length on 3.
 #[test]
-fn in_a_crush_the_rig_joins_the_strips_between_the_rails() {
+fn in_a_crush_the_rig_takes_the_rails_out_and_joins_the_strips() {
     let params = MeasureParams::default();
     let setup = accuracy::RangeSetup {
         crush: true,
@@ -97,8 +97,12 @@ fn in_a_crush_the_rig_joins_the_strips_between_the_rails() {
     }
     for d in stats(&outcomes) {
         let (budget, most_nan) = match d.name {
-            "withers_height" | "back_height" => (0.01, 0),
-            "body_length" => (0.01, 9),
+            "withers_height" | "back_height" => (0.005, 0),
+            "hip_height" => (0.006, 0),
+            "body_length" => (0.01, 5),
+            "chest_width" => (0.02, 9),
+            "rump_width" => (0.02, 11),
+            "heart_girth" => (0.015, 6),
             _ => continue,
         };
         assert!(

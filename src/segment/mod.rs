@@ -6,6 +6,7 @@
 //! |---|---|---|
 //! | ground plane | [`ransac`] | `RandomSampleConsensus` + `SACMODEL_PERPENDICULAR_PLANE`, `refineModel` |
 //! | walls (`plane.extra_planes`) | [`ransac`] | the same with `SACMODEL_PARALLEL_PLANE` |
+//! | rails (`rails.min_length`, off by default) | [`rails`] | none (long thin horizontal bars taken out before the clusters) |
 //! | clusters | [`cluster`] | `EuclideanClusterExtraction` (the same partition) |
 //! | an object's pieces (for the measurer's input, not the segmenter's output) | [`pieces`] | none |
 //!
@@ -39,6 +40,7 @@
 
 pub mod cluster;
 pub mod pieces;
+pub mod rails;
 pub mod ransac;
 
 use crate::cloud::{Cloud, CloudError, Field};
@@ -60,6 +62,7 @@ use thiserror::Error;
 /// | `extra_planes` | 0 | walls to remove after the ground |
 /// | `extra_min_inliers` | 1000 | a smaller plane is not removed (and ends the search) |
 /// | `extra_eps_rad` | 10° | a wall's normal within this of horizontal |
+/// | `rails_min_length_m` | 0 (off) | bars at least this long, thin and horizontal, are taken out before the clusters ([`rails`]) |
 /// | `cluster` | 0.05 m, 50, 1,000,000 | the Euclidean clusters |
 /// | `ground_frame_id` | `ground` | frame_id of the clusters cloud |
 #[derive(Debug, Clone, PartialEq)]
@@ -69,6 +72,7 @@ pub struct SegmentParams {
     pub extra_planes: usize,
     pub extra_min_inliers: usize,
     pub extra_eps_rad: f64,
+    pub rails_min_length_m: f64,
     pub cluster: ClusterParams,
     pub ground_frame_id: String,
 }
@@ -92,6 +96,7 @@ impl Default for SegmentParams {
             extra_planes: 0,
             extra_min_inliers: 1000,
             extra_eps_rad: 10f64.to_radians(),
+            rails_min_length_m: 0.0,
             cluster: ClusterParams::default(),
             ground_frame_id: "ground".into(),
         }
@@ -129,6 +134,8 @@ pub struct Segmentation {
     pub ground_inliers: Vec<usize>,
     /// Further planes removed (walls): coefficients and the number of their points.
     pub extra_planes: Vec<([f64; 4], usize)>,
+    /// Rails removed (`rails_min_length_m`), in the input frame.
+    pub rails: Vec<rails::Rail>,
     /// Kept clusters, largest first, input indices ascending.
     pub clusters: Vec<Vec<usize>>,
     /// Sizes of components dropped for exceeding `cluster.max_size`.
@@ -219,6 +226,21 @@ pub fn segment(cloud: &Cloud, params: &SegmentParams) -> Result<Segmentation, Se
             _ => break,
         }
     }
+    let mut rails = Vec::new();
+    if params.rails_min_length_m > 0.0 {
+        let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
+        let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
+        rails = rails::find_rails(
+            &sub,
+            normal,
+            params.rails_min_length_m,
+            params.cluster.tolerance_m,
+        )?;
+        let on = rails::on_rails(&sub, &mut rails);
+        for (k, &i) in rest.iter().enumerate() {
+            is_plane[i] |= on[k];
+        }
+    }
     let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
     let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
     let found = euclidean_clusters(&sub, &params.cluster)?;
@@ -251,6 +273,7 @@ pub fn segment(cloud: &Cloud, params: &SegmentParams) -> Result<Segmentation, Se
         ground,
         ground_inliers,
         extra_planes: extra,
+        rails,
         clusters,
         too_large: found.too_large,
         ground_from_camera: ground_from_camera(ground),
@@ -297,6 +320,15 @@ fn positive(p: &Params, name: &str) -> Result<f64, ParamError> {
         Ok(v)
     } else {
         Err(invalid(name, "must be > 0", v))
+    }
+}
+
+fn non_negative(p: &Params, name: &str) -> Result<f64, ParamError> {
+    let v = p.f64(name)?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(name, "must be >= 0", v))
     }
 }
 
@@ -375,6 +407,7 @@ impl SegmentParams {
             extra_planes: p.usize("plane.extra_planes")?,
             extra_min_inliers: at_least_one(p, "plane.extra_min_inliers")?,
             extra_eps_rad: angle_deg(p, "plane.extra_eps_angle")?,
+            rails_min_length_m: non_negative(p, "rails.min_length")?,
             cluster: ClusterParams {
                 tolerance_m: positive(p, "cluster.tolerance")?,
                 min_size,
@@ -445,6 +478,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "largest tilt of a wall's normal from horizontal, degrees, in (0, 90]",
         ),
         dbl(
+            "rails.min_length",
+            d.rails_min_length_m,
+            "bars at least this long (m), thin and within 15 degrees of horizontal (a crush's rails) are taken out before the clusters; 0: off",
+        ),
+        dbl(
             "cluster.tolerance",
             d.cluster.tolerance_m,
             "Euclidean cluster distance, m (neighbours strictly closer, as PCL)",
@@ -469,10 +507,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
 }
 
 /// The limits of the segmenter's numeric parameters (ranges `ros2 param describe` shows).
-pub const RANGES: [(&str, ParamRange); 4] = [
+pub const RANGES: [(&str, ParamRange); 5] = [
     ("plane.distance_threshold", double_range(0.0001, 10.0)),
     ("plane.eps_angle", double_range(0.01, 90.0)),
     ("plane.extra_eps_angle", double_range(0.01, 90.0)),
+    ("rails.min_length", double_range(0.0, 100.0)),
     ("cluster.tolerance", double_range(0.0001, 10.0)),
 ];
 
