@@ -261,15 +261,17 @@ pub struct RangeSetup {
     /// classifier by default; `rig` merges known poses and takes the largest).
     pub pick: Pick,
     /// The animal stands in a crush (`camera::barn::add_crush`: side rails between it
-    /// and the side cameras); `frame` and `rig` only.
+    /// and the side cameras) and the segmenter takes rails out
+    /// ([`CRUSH_RAILS_MIN_LENGTH_M`]); `frame` and `rig` with known poses only.
     pub crush: bool,
 }
 
-/// The case's animal standing on a floor, alone, with its truth.
 /// `rails.min_length` of the segmenter in a crush (`--crush`): its rails are taken out
 /// before the clusters ([`crate::segment::rails`]).
 pub const CRUSH_RAILS_MIN_LENGTH_M: f64 = 1.0;
 
+/// The case's animal standing on a floor with its truth: alone, or in a crush
+/// (`range.crush`).
 fn standing_scene(case: &Case, range: &RangeSetup) -> Result<(Scene, Body, Truth), String> {
     let mut scene = Scene::new();
     scene.add(Shape::plane(Vec3::z(), Vec3::zeros()), Label::Floor);

@@ -130,6 +130,12 @@ fn options() -> Result<Options, String> {
     if o.range.crush && o.mode == Mode::Sequence {
         return Err("--crush: frame and rig mode only (the walk has no crush)".into());
     }
+    if o.range.crush && o.pose_error.is_some() {
+        return Err(
+            "--crush: not with --pose-error (the ICP-refined rig does not take rails out yet)"
+                .into(),
+        );
+    }
     if o.cattle + o.sheep == 0 {
         return Err(format!(
             "nothing to measure: give --cattle and/or --sheep\n{USAGE}"
