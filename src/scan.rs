@@ -1308,6 +1308,21 @@ fn largest_animal(
     Ok(clusters.into_iter().nth(k).unwrap_or_default())
 }
 
+/// The Euclidean clusters (`cluster.*`) of the points `idx` of `pts`, largest first, as
+/// indices into `pts`.
+fn clusters_of(
+    pts: &[[f32; 3]],
+    idx: &[usize],
+    params: &ScanParams,
+) -> Result<Vec<Vec<usize>>, ScanError> {
+    let sub: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
+    Ok(euclidean_clusters(&sub, &params.cluster)?
+        .clusters
+        .into_iter()
+        .map(|c| c.into_iter().map(|i| idx[i]).collect())
+        .collect())
+}
+
 /// The clusters of `idx` (indices into `pts`, largest first) and which of them is the
 /// animal: the largest that is neither flat nor thin.
 fn animal_cluster(
@@ -1315,12 +1330,7 @@ fn animal_cluster(
     idx: &[usize],
     params: &ScanParams,
 ) -> Result<(Vec<Vec<usize>>, usize), ScanError> {
-    let sub: Vec<[f32; 3]> = idx.iter().map(|&i| pts[i]).collect();
-    let clusters: Vec<Vec<usize>> = euclidean_clusters(&sub, &params.cluster)?
-        .clusters
-        .into_iter()
-        .map(|c| c.into_iter().map(|i| idx[i]).collect())
-        .collect();
+    let clusters = clusters_of(pts, idx, params)?;
     let k = clusters
         .iter()
         .position(|c| is_thick(pts, c, params.min_thickness))
@@ -1399,12 +1409,7 @@ fn with_pieces_in_footprint(
     if rest.is_empty() {
         return Ok((idx, 0));
     }
-    let sub: Vec<[f32; 3]> = rest.iter().map(|&i| pts[i]).collect();
-    let others: Vec<Vec<usize>> = euclidean_clusters(&sub, &params.cluster)?
-        .clusters
-        .into_iter()
-        .map(|c| c.into_iter().map(|i| rest[i]).collect())
-        .collect();
+    let others = clusters_of(pts, &rest, params)?;
     let pieces = PieceParams {
         join_m: params.hooves_join_m,
         ..PieceParams::default()

@@ -226,21 +226,23 @@ pub fn segment(cloud: &Cloud, params: &SegmentParams) -> Result<Segmentation, Se
             _ => break,
         }
     }
-    let mut rails = Vec::new();
-    if params.rails_min_length_m > 0.0 {
+    // Off by default: the points are not gathered for it.
+    let rails = if params.rails_min_length_m > 0.0 {
         let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
         let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
-        rails = rails::find_rails(
+        let found = rails::find_rails(
             &sub,
             normal,
             params.rails_min_length_m,
             params.cluster.tolerance_m,
         )?;
-        let on = rails::on_rails(&sub, &mut rails);
-        for (k, &i) in rest.iter().enumerate() {
-            is_plane[i] |= on[k];
+        for (&i, on) in rest.iter().zip(rails::on_rails(&sub, &found)) {
+            is_plane[i] |= on;
         }
-    }
+        found
+    } else {
+        Vec::new()
+    };
     let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
     let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
     let found = euclidean_clusters(&sub, &params.cluster)?;

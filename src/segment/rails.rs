@@ -48,7 +48,8 @@ pub const RAIL_RADIUS_M: f64 = 0.07;
 /// from [`RAIL_RADIUS_M`] to twice that about its axis.
 pub const RAIL_MAX_RING: f64 = 0.25;
 
-/// A rail found: its axis from `a` to `b` (the input frame), and its points.
+/// A rail found: its axis from `a` to `b` (the input frame), and how many of the
+/// points it was found among lie on it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rail {
     pub a: [f64; 3],
@@ -143,7 +144,7 @@ pub fn find_rails(
             mean + axis * (lo - RAIL_RADIUS_M),
             mean + axis * (hi + RAIL_RADIUS_M),
         );
-        let rail = Rail {
+        let mut rail = Rail {
             a: [a.x, a.y, a.z],
             b: [b.x, b.y, b.z],
             points: 0,
@@ -159,6 +160,7 @@ pub fn find_rails(
                     _ => (n, r),
                 });
         if (ring as f64) <= RAIL_MAX_RING * inner as f64 {
+            rail.points = inner;
             rails.push(rail);
         }
     }
@@ -179,20 +181,16 @@ impl Rail {
 }
 
 /// Which of `points` lie on one of `rails` (within [`RAIL_RADIUS_M`] of its axis,
-/// between its ends); each rail's `points` set to its count.
-pub fn on_rails(points: &[[f32; 3]], rails: &mut [Rail]) -> Vec<bool> {
-    let mut on = vec![false; points.len()];
-    for r in rails.iter_mut() {
-        let mut n = 0;
-        for (i, p) in points.iter().enumerate() {
-            if r.distance(p).is_some_and(|d| d <= RAIL_RADIUS_M) {
-                on[i] = true;
-                n += 1;
-            }
-        }
-        r.points = n;
-    }
-    on
+/// between its ends).
+pub fn on_rails(points: &[[f32; 3]], rails: &[Rail]) -> Vec<bool> {
+    points
+        .iter()
+        .map(|p| {
+            rails
+                .iter()
+                .any(|r| r.distance(p).is_some_and(|d| d <= RAIL_RADIUS_M))
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -255,13 +253,13 @@ mod tests {
         for z in [0.4, 0.8, 1.2] {
             pipe(&mut pts, -1.1, 1.1, -0.4, z);
         }
-        let mut rails = find_rails(&pts, [0.0, 0.0, 1.0], 1.0, 0.05).expect("clusters");
+        let rails = find_rails(&pts, [0.0, 0.0, 1.0], 1.0, 0.05).expect("clusters");
         assert_eq!(rails.len(), 3, "{rails:?}");
         for r in &rails {
             assert!((r.a[2] - r.b[2]).abs() < 0.02, "{r:?}");
             assert!((r.b[0] - r.a[0]).abs() > 2.0, "{r:?}");
         }
-        let on = on_rails(&pts, &mut rails);
+        let on = on_rails(&pts, &rails);
         // Every pipe point goes, and no trunk or leg point.
         assert!(on[animal..].iter().all(|o| *o));
         assert_eq!(on[..animal].iter().filter(|o| **o).count(), 0);
