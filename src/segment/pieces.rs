@@ -8,11 +8,19 @@
 //! ground-aligned frame) and adds every other cluster that lies within its footprint
 //! and comes near it, as a tape would go round the strips a rail leaves: the piece
 //! must come within `join_m` of the object's points (joined pieces count, so the strips
-//! join one after another) and have at least `share` of its points inside the object's
-//! footprint: the box of its ground projection along the projection's principal axes,
-//! grown by `margin_m`, up to its top plus `margin_m`. The rails themselves run past the
-//! animal's ends and stand beside its flanks, a person or a gate beside it stands mostly
-//! outside the box: neither joins.
+//! join one after another) and lie in the object's footprint, the box of its ground
+//! projection along the projection's principal axes grown by `margin_m`:
+//! - across the long axis, at least `share` of the piece's points inside it: a person,
+//!   a gate or a rail beside the animal stands outside it;
+//! - along the long axis, at least `along_share` inside it: the rails run past the
+//!   animal's ends, and a person in front of its head stands beyond them. The strip
+//!   above the top rail may carry the neck and head out past the band below it (a
+//!   bull's, 0.26 m), so that share is lower.
+//!
+//! The box has no top: the object may be a middle strip (in a crush the band between
+//! two rails is often the largest), and the back above the top rail must join it. A
+//! one-sided view sees less than half the animal's width, and the back's strip reaches
+//! deeper than the flank's band: 0.8 of it across, not all.
 
 use crate::spatial::PointTree;
 
@@ -21,13 +29,15 @@ use crate::spatial::PointTree;
 /// | field | default | meaning |
 /// |---|---|---|
 /// | `join_m` | 0.12 | a piece comes within this distance (m) of the object |
-/// | `margin_m` | 0.05 | the footprint box grown by this (m) on every side and over the top |
-/// | `share` | 0.9 | least share of a piece's points inside the box |
+/// | `margin_m` | 0.05 | the footprint box grown by this (m) on every side |
+/// | `share` | 0.8 | least share of a piece's points inside the box across its long axis |
+/// | `along_share` | 0.5 | least share of a piece's points inside the box along its long axis |
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PieceParams {
     pub join_m: f64,
     pub margin_m: f64,
     pub share: f64,
+    pub along_share: f64,
 }
 
 impl Default for PieceParams {
@@ -35,19 +45,19 @@ impl Default for PieceParams {
         PieceParams {
             join_m: 0.12,
             margin_m: 0.05,
-            share: 0.9,
+            share: 0.8,
+            along_share: 0.5,
         }
     }
 }
 
 /// The footprint box of an object's points: their ground projection (x, y) along its
-/// principal axes, and their top.
+/// principal axes.
 struct Footprint {
     centre: [f64; 2],
     axis: [f64; 2],
     lo: [f64; 2],
     hi: [f64; 2],
-    top: f64,
 }
 
 impl Footprint {
@@ -78,15 +88,13 @@ impl Footprint {
             axis,
             lo: [f64::INFINITY; 2],
             hi: [f64::NEG_INFINITY; 2],
-            top: f64::NEG_INFINITY,
         };
         for &i in idx {
             let u = fp.local(&points[i]);
             fp.lo = [fp.lo[0].min(u[0]), fp.lo[1].min(u[1])];
             fp.hi = [fp.hi[0].max(u[0]), fp.hi[1].max(u[1])];
-            fp.top = fp.top.max(f64::from(points[i][2]));
         }
-        fp.top.is_finite().then_some(fp)
+        (fp.lo[0] <= fp.hi[0] && fp.lo[1] <= fp.hi[1]).then_some(fp)
     }
 
     /// A point's ground projection along the box's axes.
@@ -101,10 +109,11 @@ impl Footprint {
         ]
     }
 
-    fn holds(&self, p: &[f32; 3], margin: f64) -> bool {
-        let u = self.local(p);
-        (0..2).all(|k| u[k] >= self.lo[k] - margin && u[k] <= self.hi[k] + margin)
-            && f64::from(p[2]) <= self.top + margin
+    /// Whether a point's projection lies within the box grown by `margin` along axis
+    /// `k` (0 the long axis, 1 across it).
+    fn holds_along(&self, p: &[f32; 3], k: usize, margin: f64) -> bool {
+        let u = self.local(p)[k];
+        u >= self.lo[k] - margin && u <= self.hi[k] + margin
     }
 }
 
@@ -126,11 +135,13 @@ pub fn join_pieces(
     let mut waiting: Vec<&Vec<usize>> = others
         .iter()
         .filter(|c| {
-            let inside = c
-                .iter()
-                .filter(|&&i| footprint.holds(&points[i], params.margin_m))
-                .count();
-            !c.is_empty() && inside as f64 >= params.share * c.len() as f64
+            let within = |k: usize| {
+                c.iter()
+                    .filter(|&&i| footprint.holds_along(&points[i], k, params.margin_m))
+                    .count() as f64
+            };
+            let n = c.len() as f64;
+            !c.is_empty() && within(1) >= params.share * n && within(0) >= params.along_share * n
         })
         .collect();
     let reach = (params.join_m * params.join_m) as f32;
@@ -200,6 +211,27 @@ mod tests {
         // middle one.
         let (alone, m) = join_pieces(&pts, &top, &others[2..], &PieceParams::default());
         assert_eq!((alone.len(), m), (top.len(), 0));
+        // From the middle strip (the largest between two rails), the strip above it
+        // joins as well as the one below.
+        let others = vec![top.clone(), others[1].clone(), low.clone()];
+        let (joined, n) = join_pieces(&pts, &middle, &others, &PieceParams::default());
+        assert_eq!((joined.len(), n), (top.len() + middle.len() + low.len(), 2));
+    }
+
+    #[test]
+    fn a_strip_carrying_the_head_past_the_band_joins_a_person_in_front_or_beside_does_not() {
+        let mut pts = Vec::new();
+        // The band between two rails, the largest piece.
+        let band = block(&mut pts, [-0.8, -0.25, 0.7], [0.8, 0.25, 1.0]);
+        // The strip above the top rail, with the neck and head 0.3 m past the band's end.
+        let strip = block(&mut pts, [-0.8, -0.2, 1.08], [1.1, 0.2, 1.2]);
+        // A person standing in front of the head, touching it.
+        let in_front = block(&mut pts, [1.14, -0.15, 0.0], [1.5, 0.15, 1.7]);
+        // A person standing beside the flank, leaning on it.
+        let beside = block(&mut pts, [-0.2, 0.3, 0.0], [0.2, 0.6, 1.7]);
+        let others = vec![in_front, strip.clone(), beside];
+        let (joined, n) = join_pieces(&pts, &band, &others, &PieceParams::default());
+        assert_eq!((joined.len(), n), (band.len() + strip.len(), 1));
     }
 
     #[test]
