@@ -120,6 +120,56 @@ fn in_a_crush_the_rig_takes_the_rails_out_and_joins_the_strips() {
     }
 }
 
+/// Largest relative error of a height from one side frame in a crush, when it is not
+/// NaN and the confidence is above [`CRUSH_FRAME_LOW_CONFIDENCE`].
+const CRUSH_FRAME_HEIGHT_MAX_ERROR: f64 = 0.03;
+/// A frame measured with less confidence than this says it is not to be trusted.
+const CRUSH_FRAME_LOW_CONFIDENCE: f32 = 0.2;
+
+/// One side frame of an animal in a crush: the back above the top rail joins the band
+/// below it (`segment::join_pieces`), and a top at the lower edge of the top rail's
+/// shadow is not read as a height (`measure::shadow`). Seed 20261215: 10 of 18 animals
+/// measured (the classifier misses some, some have no trunk); 9 of them read every
+/// height 11-16 % low before either change, at confidence 0.5; now only a calf at
+/// confidence 0.15.
+#[test]
+fn in_a_crush_a_single_frame_reads_no_height_off_the_top_rail() {
+    let params = MeasureParams::default();
+    let setup = accuracy::RangeSetup {
+        crush: true,
+        ..Default::default()
+    };
+    let mut heights = 0;
+    for (species, n) in [(Species::Cattle, 12), (Species::Sheep, 6)] {
+        for i in 0..n {
+            let case = accuracy::case(species, 20_261_215, i);
+            let o = accuracy::run_with(&case, Mode::Frame, &params, &setup).expect("runs");
+            let Ok(m) = &o.measured else { continue };
+            if m.confidence < CRUSH_FRAME_LOW_CONFIDENCE {
+                continue;
+            }
+            for (name, truth, got) in [
+                ("withers_height", o.truth.withers_height, m.withers_height_m),
+                ("hip_height", o.truth.hip_height, m.hip_height_m),
+                ("back_height", o.truth.back_height, m.back_height_m),
+            ] {
+                if got.is_finite() {
+                    heights += 1;
+                    let err = (got - truth).abs() / truth;
+                    assert!(
+                        err <= CRUSH_FRAME_HEIGHT_MAX_ERROR,
+                        "{species:?} {i}: {name} {:.2}% off at confidence {:.2}",
+                        100.0 * err,
+                        m.confidence
+                    );
+                }
+            }
+        }
+    }
+    // The test is not passed by reading nothing.
+    assert!(heights >= 18, "only {heights} heights read");
+}
+
 #[test]
 fn the_rig_measures_the_loft_trunk_family_within_budget() {
     let outcomes = run_trunk(Mode::Rig, Trunk::Loft, 8, 4, 4_242);

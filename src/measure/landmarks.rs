@@ -8,7 +8,9 @@
 //! 4. the head end: the end that overhangs its legs more, and is narrower in the top view
 //!    (the neck and head), weighed into `head_support`;
 //! 5. withers and hips: the 2nd highest point in windows about the front and hind legs;
-//!    the back: the same about their midpoint;
+//!    the back: the same about their midpoint; a top at the lower edge of a shadow
+//!    seen across the trunk (a rail between the animal and the camera,
+//!    [`super::shadow`]) is not reported as a height;
 //! 6. the girth section just behind the front legs (half a leg thickness behind their
 //!    rear edge): chest floor (the vertex of the parabola through the lowest points;
 //!    for the reported depth, when the section was seen from both sides, the bottom of
@@ -38,6 +40,7 @@ use super::section::{
     convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter, untapered,
     without_strays,
 };
+use super::shadow;
 use super::{
     weight, BodyAxis, Landmark, Landmarks, MeasureError, MeasureParams, Measurement, SectionLoop,
     Species, P3,
@@ -499,6 +502,35 @@ pub fn measure_points(
     let withers_z = height_of(&withers);
     let hip_z = height_of(&hip);
     let back_z = height_of(&back);
+    // A top at the lower edge of a shadow seen across the trunk (a rail between the
+    // animal and the camera) is that shadow's edge: the height is reported NaN, the
+    // landmark still places what follows from it.
+    let s_all = body
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[0]), b.max(p[0]))
+        });
+    let spacing = point_spacing(&body);
+    let shadows = shadow::shadow_edges(
+        &body,
+        (s_all.0, s_all.1 + 1e-9),
+        super::profile::LEG_BAND[1] * height,
+        spacing,
+    );
+    let mut reported = |name: &str, z: f64| -> f64 {
+        match shadow::cut_by_shadow(&shadows, z, spacing) {
+            Some(edge) => {
+                notes.push(format!(
+                    "{name} not observable: the top there is the lower edge of a shadow across the trunk at {edge:.3} m (something between the animal and the camera)"
+                ));
+                f64::NAN
+            }
+            None => z,
+        }
+    };
+    let withers_seen_z = reported("withers_height", withers_z);
+    let hip_seen_z = reported("hip_height", hip_z);
+    let back_seen_z = reported("back_height", back_z);
 
     // 6. Girth section.
     let girth_s = front.s_min - params.girth_behind * front.width();
@@ -603,7 +635,7 @@ pub fn measure_points(
     // a section seen from both sides, and bridged by the ellipse.
     let chest_depth = withers_z - chest_floor_z;
     let chest_depth_seen = match depth_floor {
-        Some([_, z]) => withers_z - z,
+        Some([_, z]) => withers_seen_z - z,
         None => {
             if chest_depth.is_finite() {
                 notes.push(if floor_seen {
@@ -852,9 +884,9 @@ pub fn measure_points(
 
     // Confidence and the output.
     let dims = [
-        ("withers_height", withers_z),
-        ("hip_height", hip_z),
-        ("back_height", back_z),
+        ("withers_height", withers_seen_z),
+        ("hip_height", hip_seen_z),
+        ("back_height", back_seen_z),
         ("chest_depth", chest_depth_seen),
         ("chest_width", chest_width),
         ("rump_width", rump_width),
@@ -891,9 +923,9 @@ pub fn measure_points(
         weight::estimate_kg(species, heart_girth, body_length, &params.weight);
     Ok(Measurement {
         species,
-        withers_height_m: withers_z,
-        hip_height_m: hip_z,
-        back_height_m: back_z,
+        withers_height_m: withers_seen_z,
+        hip_height_m: hip_seen_z,
+        back_height_m: back_seen_z,
         chest_depth_m: chest_depth_seen,
         chest_width_m: chest_width,
         rump_width_m: rump_width,

@@ -14,6 +14,7 @@
 //! | landmarks | [`landmarks`] | extrema of the profiles in windows scaled by the trunk length |
 //! | no legs | [`legless`] | a fallback: virtual leg columns from the trunk's shape, by body proportion |
 //! | sections | [`section`] | girth and rump sections, completed by left/right symmetry |
+//! | shadows | [`shadow`] | bands an occluder leaves empty across the trunk: a top at one's edge is not measured |
 //! | weight | [`weight`] | published girth/length formulas per species (an estimate) |
 //!
 //! The definitions are the mission's (standard animal-science practice): heights are
@@ -37,6 +38,7 @@ pub mod legless;
 pub mod mesh_section;
 pub mod profile;
 pub mod section;
+pub mod shadow;
 pub mod weight;
 
 use crate::msg::{BodySize, Header};
