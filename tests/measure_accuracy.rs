@@ -198,9 +198,11 @@ fn one_side_frame_measures_heights_and_leaves_widths_nan() {
     check(
         &outcomes,
         &[
-            ("withers_height", 0.015, 0),
-            ("hip_height", 0.015, 0),
-            ("back_height", 0.015, 0),
+            // 0.30 / 0.34 / 0.28 % with the silhouette raised by half a point spacing
+            // (`measure::profile::TopFit::RisesBeyond`); 0.93 / 1.13 / 1.15 % before.
+            ("withers_height", 0.008, 0),
+            ("hip_height", 0.008, 0),
+            ("back_height", 0.008, 0),
             ("chest_depth", 0.12, 9),
             ("chest_width", f64::NAN, 9),
             ("rump_width", f64::NAN, 9),

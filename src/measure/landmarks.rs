@@ -7,7 +7,9 @@
 //!    distance along the axis, scales every window below;
 //! 4. the head end: the end that overhangs its legs more, and is narrower in the top view
 //!    (the neck and head), weighed into `head_support`;
-//! 5. withers and hips: the 2nd highest point in windows about the front and hind legs;
+//! 5. withers and hips: the 2nd highest point in windows about the front and hind legs
+//!    (a quadric's top over a patch; seen from one side below the crest, the silhouette,
+//!    raised by half a point spacing, the highest row's average shortfall);
 //!    the back: the same about their midpoint; a top at the lower edge of a shadow
 //!    seen across the trunk (a rail between the animal and the camera,
 //!    [`super::shadow`]) is not reported as a height;
@@ -34,7 +36,7 @@ use super::axis::{principal, Principal};
 use super::legless;
 use super::profile::{
     cap_top, cap_top_beyond, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
-    Column, Sz,
+    Column, Sz, TopFit,
 };
 use super::section::{
     convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter, untapered,
@@ -54,6 +56,11 @@ const MIN_SECTION_POINTS: usize = 8;
 
 /// Depth of the cap of points an extreme is fitted to, fraction of the animal's height.
 const CAP: f64 = 0.05;
+
+/// How far below a silhouette (a top seen from one side below its crest) the highest
+/// row of points lies on average, point spacings: the rows fall anywhere from on it to
+/// one spacing below it.
+const SILHOUETTE_SHORTFALL: f64 = 0.5;
 
 /// Half length along the axis of the patch a top is fitted in, leg bases.
 const PATCH: f64 = 0.1;
@@ -455,10 +462,10 @@ pub fn measure_points(
     };
     // `rounds` 0: the quadric over the whole window; else over a patch about the raw
     // top, centred again on the fitted top up to `rounds - 1` times.
-    let top = |a: f64, b: f64, rounds: usize| -> Option<(Sz, usize)> {
+    let top = |a: f64, b: f64, rounds: usize| -> Option<(Sz, usize, TopFit)> {
         let raw = kth_largest_by(&body, in_s(a, b), |p| p[2], 2).map(|i| body[i])?;
         if rounds == 0 {
-            return fit_in(a, b).or(Some((raw, 1)));
+            return fit_in(a, b).or(Some((raw, 1, TopFit::Highest)));
         }
         let mut centre = raw[0];
         let mut fit = None;
@@ -473,7 +480,7 @@ pub fn measure_points(
                 break;
             }
         }
-        fit.or(Some((raw, 1)))
+        fit.or(Some((raw, 1, TopFit::Highest)))
     };
     let ww = params.withers_window;
     let hw = params.hip_window;
@@ -490,6 +497,10 @@ pub fn measure_points(
         hind.centre() + hw[1] * base,
         RECENTRE_ROUNDS,
     );
+    let kind = |l: &Option<(Sz, usize, TopFit)>| l.map_or(TopFit::Highest, |x| x.2);
+    let (withers_kind, hip_kind) = (kind(&withers), kind(&hip));
+    let withers = withers.map(|(p, n, _)| (p, n));
+    let hip = hip.map(|(p, n, _)| (p, n));
     let back = match (&withers, &hip) {
         (Some((w, _)), Some((h, _))) => {
             let mid = 0.5 * (w[0] + h[0]);
@@ -498,6 +509,8 @@ pub fn measure_points(
         }
         _ => None,
     };
+    let back_kind = kind(&back);
+    let back = back.map(|(p, n, _)| (p, n));
     let height_of = |l: &Option<(Sz, usize)>| l.map_or(f64::NAN, |(b, _)| b[2]);
     let withers_z = height_of(&withers);
     let hip_z = height_of(&hip);
@@ -517,7 +530,11 @@ pub fn measure_points(
         super::profile::LEG_BAND[1] * height,
         spacing,
     );
-    let mut reported = |name: &str, z: f64| -> f64 {
+    // A top seen from one side below its crest is the silhouette, and the highest row
+    // of points that hits the animal lies below it by anything from nothing to one row
+    // spacing: the reported height is raised by the average (the landmark, which
+    // places what follows from it, is not).
+    let mut reported = |name: &str, z: f64, kind: TopFit| -> f64 {
         match shadow::cut_by_shadow(&shadows, z, spacing) {
             Some(edge) => {
                 notes.push(format!(
@@ -525,12 +542,13 @@ pub fn measure_points(
                 ));
                 f64::NAN
             }
+            None if kind == TopFit::RisesBeyond => z + SILHOUETTE_SHORTFALL * spacing,
             None => z,
         }
     };
-    let withers_seen_z = reported("withers_height", withers_z);
-    let hip_seen_z = reported("hip_height", hip_z);
-    let back_seen_z = reported("back_height", back_z);
+    let withers_seen_z = reported("withers_height", withers_z, withers_kind);
+    let hip_seen_z = reported("hip_height", hip_z, hip_kind);
+    let back_seen_z = reported("back_height", back_z, back_kind);
 
     // 6. Girth section.
     let girth_s = front.s_min - params.girth_behind * front.width();
@@ -780,11 +798,13 @@ pub fn measure_points(
             .step_by(2)
             .flat_map(|(_, r)| r.iter().map(|p| [p[2], p[1], p[0]]))
             .collect();
-        let ([z, t, out], n) = cap_top_beyond(&pts, outline_cap, END_REACH).or_else(|| {
-            pts.iter()
-                .max_by(|a, b| a[2].total_cmp(&b[2]))
-                .map(|p| (*p, 1))
-        })?;
+        let ([z, t, out], n) = cap_top_beyond(&pts, outline_cap, END_REACH)
+            .map(|(p, n, _)| (p, n))
+            .or_else(|| {
+                pts.iter()
+                    .max_by(|a, b| a[2].total_cmp(&b[2]))
+                    .map(|p| (*p, 1))
+            })?;
         let (lo, hi) = (runs.first()?.0, runs.last()?.0);
         let at_end = runs.len() > 1 && (z >= hi - band || z <= lo + band);
         Some(([out, t, z], n, at_end))

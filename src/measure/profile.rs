@@ -241,18 +241,35 @@ pub fn cap_vertex(points: &[[f64; 2]], cap: f64) -> Option<([f64; 2], usize, boo
     Some(([u + u0, f(u)], used, false))
 }
 
+/// What the top [`cap_top`] returns is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TopFit {
+    /// The fitted quadric's maximum, seen on every side of it.
+    Vertex,
+    /// The highest fitted value at a point at the points' lateral edge, where the
+    /// quadric still rises across the edge: a crest beyond the seen points (the
+    /// silhouette of a back seen from one side, below its crest).
+    RisesBeyond,
+    /// The highest fitted value at a point, elsewhere.
+    Highest,
+}
+
+/// Share of the points' lateral extent next to its edge where a top counts as at the
+/// edge ([`TopFit::RisesBeyond`]).
+const EDGE_SHARE: f64 = 0.2;
+
 /// The highest point of a smooth top surface `z(s, t)` sampled by noisy points: a
 /// quadric fitted (trimmed least squares) to the points within `cap` of the highest, its
 /// maximum when it is concave with the maximum inside the points' extent, otherwise the
 /// highest fitted value at a point. Returns `[s, t, z]` and the points fitted.
-pub fn cap_top(points: &[Sz], cap: f64) -> Option<(Sz, usize)> {
+pub fn cap_top(points: &[Sz], cap: f64) -> Option<(Sz, usize, TopFit)> {
     cap_top_beyond(points, cap, 0.0)
 }
 
 /// [`cap_top`], whose maximum may also lie beyond the points' extent in the second
 /// coordinate (`t`) by up to `t_reach` times that extent: the crest of a surface seen
 /// from one side only, whose points stop short of it.
-pub fn cap_top_beyond(points: &[Sz], cap: f64, t_reach: f64) -> Option<(Sz, usize)> {
+pub fn cap_top_beyond(points: &[Sz], cap: f64, t_reach: f64) -> Option<(Sz, usize, TopFit)> {
     let top = kth_largest(points.iter().map(|p| p[2]), 2);
     let cap_pts: Vec<Sz> = points
         .iter()
@@ -291,14 +308,28 @@ pub fn cap_top_beyond(points: &[Sz], cap: f64, t_reach: f64) -> Option<(Sz, usiz
         let t = (-c[2] * a + c[1] * b) / det;
         let reach = t_reach * (hi[1] - lo[1]);
         if s >= lo[0] && s <= hi[0] && t >= lo[1] - reach && t <= hi[1] + reach {
-            return Some(([s + s0, t + t0, f(s, t)], used));
+            return Some(([s + s0, t + t0, f(s, t)], used, TopFit::Vertex));
         }
     }
     let best = cap_pts
         .iter()
         .map(|p| [p[0], p[1], f(p[0] - s0, p[1] - t0)])
         .max_by(|x, y| x[2].total_cmp(&y[2]))?;
-    Some((best, used))
+    // Does the fitted surface still rise across the points' lateral edge at the best
+    // point (a crest beyond what was seen), or is the best point merely the highest?
+    let (bs, bt) = (best[0] - s0, best[1] - t0);
+    let slope_t = c[2] + c[4] * bs + 2.0 * c[5] * bt;
+    let edge = EDGE_SHARE * (hi[1] - lo[1]);
+    let rises = (slope_t > 0.0 && bt >= hi[1] - edge) || (slope_t < 0.0 && bt <= lo[1] + edge);
+    Some((
+        best,
+        used,
+        if rises {
+            TopFit::RisesBeyond
+        } else {
+            TopFit::Highest
+        },
+    ))
 }
 
 #[cfg(test)]
@@ -325,7 +356,8 @@ mod fit_tests {
             }
         }
         let raw = kth_largest(pts.iter().map(|p| p[2]), 2);
-        let (top, n) = cap_top(&pts, 0.05).expect("fits");
+        let (top, n, kind) = cap_top(&pts, 0.05).expect("fits");
+        assert_eq!(kind, TopFit::Vertex);
         assert!(n > 100);
         assert!((top[2] - 1.4).abs() < 0.002, "{top:?} (raw {raw})");
         assert!(
