@@ -368,6 +368,32 @@ mod fit_tests {
     }
 
     #[test]
+    fn a_cap_seen_from_one_side_below_its_crest_rises_beyond_and_a_ridge_does_not() {
+        // The near side of a cylinder along s (radius 0.3, crest at t = 0), seen up to
+        // 6 cm short of its crest, as a side camera below the back sees it.
+        let mut side = Vec::new();
+        for i in 0..40 {
+            for j in 0..30 {
+                let (s, t) = (i as f64 * 0.01 - 0.2, -0.06 - j as f64 * 0.01);
+                side.push([s, t, 1.1 + (0.09 - t * t).sqrt()]);
+            }
+        }
+        let (top, _, kind) = cap_top(&side, 0.05).expect("fits");
+        assert_eq!(kind, TopFit::RisesBeyond);
+        assert!((top[1] + 0.06).abs() < 0.011, "{top:?}");
+        // A ridge across the points (its crest at t = 0.1, inside them) falling along s:
+        // its top is at the edge in s, but nothing rises beyond the points across t.
+        let ridge: Vec<Sz> = (0..400)
+            .map(|k| {
+                let (s, t) = ((k / 20) as f64 * 0.01, (k % 20) as f64 * 0.01);
+                [s, t, 1.0 - 0.5 * s - 2.0 * (t - 0.1).powi(2)]
+            })
+            .collect();
+        let (top, _, kind) = cap_top(&ridge, 0.05).expect("fits");
+        assert_eq!(kind, TopFit::Highest, "{top:?}");
+    }
+
+    #[test]
     fn the_vertex_of_a_noisy_outline_and_a_ramp() {
         let pts: Vec<[f64; 2]> = (0..200)
             .map(|k| {
