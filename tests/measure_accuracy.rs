@@ -73,6 +73,23 @@ fn the_rig_measures_cattle_and_sheep_within_budget() {
     );
 }
 
+/// 12 cattle and 6 sheep of seed 20261215 in a crush, through the chain in `mode`.
+fn in_a_crush(mode: Mode) -> Vec<Outcome> {
+    let params = MeasureParams::default();
+    let setup = accuracy::RangeSetup {
+        crush: true,
+        ..Default::default()
+    };
+    let mut outcomes = Vec::new();
+    for (species, n) in [(Species::Cattle, 12), (Species::Sheep, 6)] {
+        for i in 0..n {
+            let case = accuracy::case(species, 20_261_215, i);
+            outcomes.push(accuracy::run_with(&case, mode, &params, &setup).expect("runs"));
+        }
+    }
+    outcomes
+}
+
 /// The loft trunk family (superellipse sections along a curved dorsal line), built apart
 /// from the measurer and never tuned on.
 /// The animal in a crush (`accuracy --crush`): the segmenter takes the rails out
@@ -83,18 +100,7 @@ fn the_rig_measures_cattle_and_sheep_within_budget() {
 /// body length on 11); without the join, body length on 3.
 #[test]
 fn in_a_crush_the_rig_takes_the_rails_out_and_joins_the_strips() {
-    let params = MeasureParams::default();
-    let setup = accuracy::RangeSetup {
-        crush: true,
-        ..Default::default()
-    };
-    let mut outcomes = Vec::new();
-    for (species, n) in [(Species::Cattle, 12), (Species::Sheep, 6)] {
-        for i in 0..n {
-            let case = accuracy::case(species, 20_261_215, i);
-            outcomes.push(accuracy::run_with(&case, Mode::Rig, &params, &setup).expect("runs"));
-        }
-    }
+    let outcomes = in_a_crush(Mode::Rig);
     for d in stats(&outcomes) {
         let (budget, most_nan) = match d.name {
             "withers_height" | "back_height" => (0.005, 0),
@@ -134,35 +140,28 @@ const CRUSH_FRAME_LOW_CONFIDENCE: f32 = 0.2;
 /// confidence 0.15.
 #[test]
 fn in_a_crush_a_single_frame_reads_no_height_off_the_top_rail() {
-    let params = MeasureParams::default();
-    let setup = accuracy::RangeSetup {
-        crush: true,
-        ..Default::default()
-    };
     let mut heights = 0;
-    for (species, n) in [(Species::Cattle, 12), (Species::Sheep, 6)] {
-        for i in 0..n {
-            let case = accuracy::case(species, 20_261_215, i);
-            let o = accuracy::run_with(&case, Mode::Frame, &params, &setup).expect("runs");
-            let Ok(m) = &o.measured else { continue };
-            if m.confidence < CRUSH_FRAME_LOW_CONFIDENCE {
-                continue;
-            }
-            for (name, truth, got) in [
-                ("withers_height", o.truth.withers_height, m.withers_height_m),
-                ("hip_height", o.truth.hip_height, m.hip_height_m),
-                ("back_height", o.truth.back_height, m.back_height_m),
-            ] {
-                if got.is_finite() {
-                    heights += 1;
-                    let err = (got - truth).abs() / truth;
-                    assert!(
-                        err <= CRUSH_FRAME_HEIGHT_MAX_ERROR,
-                        "{species:?} {i}: {name} {:.2}% off at confidence {:.2}",
-                        100.0 * err,
-                        m.confidence
-                    );
-                }
+    for o in in_a_crush(Mode::Frame) {
+        let Ok(m) = &o.measured else { continue };
+        if m.confidence < CRUSH_FRAME_LOW_CONFIDENCE {
+            continue;
+        }
+        for (name, truth, got) in [
+            ("withers_height", o.truth.withers_height, m.withers_height_m),
+            ("hip_height", o.truth.hip_height, m.hip_height_m),
+            ("back_height", o.truth.back_height, m.back_height_m),
+        ] {
+            if got.is_finite() {
+                heights += 1;
+                let err = (got - truth).abs() / truth;
+                assert!(
+                    err <= CRUSH_FRAME_HEIGHT_MAX_ERROR,
+                    "{} {}: {name} {:.2}% off at confidence {:.2}",
+                    o.case.build,
+                    o.case.noise_seed,
+                    100.0 * err,
+                    m.confidence
+                );
             }
         }
     }

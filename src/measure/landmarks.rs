@@ -518,18 +518,8 @@ pub fn measure_points(
     // A top at the lower edge of a shadow seen across the trunk (a rail between the
     // animal and the camera) is that shadow's edge: the height is reported NaN, the
     // landmark still places what follows from it.
-    let s_all = body
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p[0]), b.max(p[0]))
-        });
     let spacing = point_spacing(&body);
-    let shadows = shadow::shadow_edges(
-        &body,
-        (s_all.0, s_all.1 + 1e-9),
-        super::profile::LEG_BAND[1] * height,
-        spacing,
-    );
+    let shadows = shadow::shadow_edges(&body, super::profile::LEG_BAND[1] * height, spacing);
     // A top seen from one side below its crest is the silhouette, and the highest row
     // of points that hits the animal lies below it by anything from nothing to one row
     // spacing: the reported height is raised by the average (the landmark, which

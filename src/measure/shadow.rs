@@ -8,7 +8,7 @@
 //! at the top and the slope of the top cap overlap between the two on the simulator's
 //! frames); the band it leaves elsewhere can.
 //!
-//! [`shadow_edges`] cuts the trunk into columns along the body axis and finds, in each,
+//! [`shadow_edges`] cuts the body into columns along the body axis and finds, in each,
 //! the vertical gaps in its points; a shadow's lower edge is a height at which the gaps
 //! of enough columns start together. [`cut_by_shadow`] asks whether a height lies at one.
 
@@ -41,25 +41,27 @@ pub fn tolerance(spacing: f64) -> f64 {
     (TOL_SPACINGS * spacing).max(MIN_TOL_M)
 }
 
-/// The lower edges (heights, m, ascending) of the shadows across the trunk: `points` in
-/// the body frame `(s, t, z)`, the trunk's columns from `s_range.0` to `s_range.1`,
+/// The lower edges (heights, m, ascending) of the shadows across the body: `points` in
+/// the body frame `(s, t, z)`, cut into columns along `s` over their whole extent, read
 /// above `z_from`, `spacing` the points' spacing.
-pub fn shadow_edges(points: &[Sz], s_range: (f64, f64), z_from: f64, spacing: f64) -> Vec<f64> {
-    let (lo, hi) = s_range;
+pub fn shadow_edges(points: &[Sz], z_from: f64, spacing: f64) -> Vec<f64> {
+    let (lo, hi) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[0]), b.max(p[0]))
+        });
     let width = (COLUMN_SPACINGS * spacing).max(MIN_COLUMN_M);
-    let n = ((hi - lo) / width).ceil();
-    // An empty or reversed range, or one of more columns than any animal has (a stray
-    // point kilometres away): no shadow is read.
+    let n = ((hi - lo) / width).floor() + 1.0;
+    // No points, or more columns than any animal has (a stray point kilometres away):
+    // no shadow is read.
     if !(1.0..=MAX_COLUMNS).contains(&n) {
         return Vec::new();
     }
     let n = n as usize;
     let mut columns: Vec<Vec<f64>> = vec![Vec::new(); n];
-    for p in points {
-        if p[0] >= lo && p[0] < hi && p[2] > z_from {
-            let k = (((p[0] - lo) / width) as usize).min(n - 1);
-            columns[k].push(p[2]);
-        }
+    for p in points.iter().filter(|p| p[2] > z_from) {
+        let k = (((p[0] - lo) / width) as usize).min(n - 1);
+        columns[k].push(p[2]);
     }
     let gap = (GAP_SPACINGS * spacing).max(MIN_GAP_M);
     // Each column's gap starts, as (height, column).
@@ -140,7 +142,7 @@ mod tests {
             }
         };
         let pts = flank(top, Some((1.14, 1.22)));
-        let edges = shadow_edges(&pts, (-0.8, 0.8), 0.5, 0.02);
+        let edges = shadow_edges(&pts, 0.5, 0.02);
         assert_eq!(edges.len(), 1, "{edges:?}");
         assert!((edges[0] - 1.14).abs() < 0.02, "{edges:?}");
         // The hips' top behind: the highest point left under the shadow.
@@ -159,14 +161,13 @@ mod tests {
         // A topline that dips and rises: every column's rows are continuous.
         let top = |s: f64| 1.25 + 0.05 * (3.0 * s).cos();
         let pts = flank(top, None);
-        assert!(shadow_edges(&pts, (-0.8, 0.8), 0.5, 0.02).is_empty());
+        assert!(shadow_edges(&pts, 0.5, 0.02).is_empty());
         // A shadow in two columns only (a post, not a rail) is not one.
         let mut pts = flank(top, None);
         pts.retain(|p| !(p[0] > 0.1 && p[0] < 0.15 && p[2] > 0.9 && p[2] < 1.0));
-        assert!(shadow_edges(&pts, (-0.8, 0.8), 0.5, 0.02).is_empty());
-        assert!(shadow_edges(&[], (-0.8, 0.8), 0.5, 0.02).is_empty());
-        assert!(shadow_edges(&pts, (0.8, -0.8), 0.5, 0.02).is_empty());
-        assert!(shadow_edges(&pts, (-1e9, 0.8), 0.5, 0.02).is_empty());
-        assert!(shadow_edges(&pts, (f64::NAN, 0.8), 0.5, 0.02).is_empty());
+        assert!(shadow_edges(&pts, 0.5, 0.02).is_empty());
+        assert!(shadow_edges(&[], 0.5, 0.02).is_empty());
+        pts.push([-1e9, 0.0, 1.0]);
+        assert!(shadow_edges(&pts, 0.5, 0.02).is_empty());
     }
 }
