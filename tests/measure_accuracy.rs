@@ -338,6 +338,43 @@ fn one_side_sequence_widths_and_girth_are_right_or_nan() {
     never_silently_wrong(&outcomes);
 }
 
+/// Walks past the camera above one side (`accuracy --cattle 6 --sheep 3 --seed
+/// 20261224 --mode sequence`): the back is seen over its crest, and the ends, seen from
+/// one side, have their vertices read on the crest's plane
+/// (`measure::profile::symmetric_cap_vertex`). Body length 0.50 % (ellipsoids) and
+/// 1.34 % (loft) on these animals; on seeds 9001 and 31001 (10 cattle + 5 sheep) it was
+/// 1.94 / 1.72 % and 4.75 / 2.83 % with the free quadric (README, Sequence).
+#[test]
+fn a_walk_past_one_camera_reads_the_ends_on_the_crest_plane() {
+    let params = MeasureParams::default();
+    for (trunk, length) in [(Trunk::Ellipsoids, 0.01), (Trunk::Loft, 0.016)] {
+        let mut outcomes = Vec::new();
+        for (species, n) in [(Species::Cattle, 6), (Species::Sheep, 3)] {
+            for i in 0..n {
+                let case = accuracy::case_of(species, trunk, 20_261_224, i);
+                let walk = accuracy::Walk::of(&case);
+                let s = accuracy::run_sequence(&case, &walk, &params, &Default::default())
+                    .expect("the chain runs");
+                outcomes.push(s.outcome);
+            }
+        }
+        check(
+            &outcomes,
+            &[
+                ("withers_height", 0.005, 0),
+                ("hip_height", 0.005, 0),
+                ("back_height", 0.005, 0),
+                ("chest_depth", f64::NAN, 9),
+                ("chest_width", f64::NAN, 9),
+                ("rump_width", f64::NAN, 9),
+                ("body_length", length, 6),
+                ("heart_girth", f64::NAN, 9),
+            ],
+        );
+        never_silently_wrong(&outcomes);
+    }
+}
+
 #[test]
 fn a_turned_and_moved_animal_measures_the_same() {
     let case = accuracy::case(Species::Cattle, 5, 0);

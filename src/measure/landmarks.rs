@@ -29,14 +29,18 @@
 //!    jumps forward where the neck leaves the chest); the pin bone: the rear-most point
 //!    of the rear between the trunk's underside and the hips. Each is the vertex of a
 //!    quadric fitted to the cap of the end surface's points (the trunk in each band
-//!    ends at a gap of two point spacings: a head hanging in front is not trunk).
+//!    ends at a gap of two point spacings: a head hanging in front is not trunk). An
+//!    end seen from one side of the back's crest line (where the camera saw over the
+//!    back, [`super::profile::crest_line`]) has its vertex on the crest's plane
+//!    ([`super::profile::symmetric_cap_vertex`]); one whose quadric still rises across
+//!    the seen points' edge is read half a point spacing further out, as a silhouette.
 //!    Body length is their distance.
 
 use super::axis::{principal, Principal};
 use super::legless;
 use super::profile::{
-    cap_top, cap_top_beyond, cap_vertex, kth_largest, kth_largest_by, kth_smallest, leg_columns,
-    Column, Sz, TopFit,
+    cap_top, cap_top_beyond, cap_vertex, crest_line, kth_largest, kth_largest_by, kth_smallest,
+    leg_columns, symmetric_cap_vertex, Column, Sz, TopFit,
 };
 use super::section::{
     convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter, untapered,
@@ -87,6 +91,16 @@ const FRONT_FROM: f64 = 0.3;
 /// on the midline, where the view grazes the surface (the seen part of a cap is often
 /// the narrower half of it, on the camera's side).
 const END_REACH: f64 = 2.0;
+
+/// An end whose points lie less than this share on the far side of the back's crest
+/// line ([`super::profile::crest_line`]) was seen from one side: its vertex is read on
+/// the crest's plane ([`super::profile::symmetric_cap_vertex`]).
+const ONE_SIDED_SHARE: f64 = 0.2;
+
+/// Length of the columns the back's crest is read in, point spacings (at least
+/// [`CREST_COLUMN_MIN_M`]).
+const CREST_COLUMN: f64 = 2.5;
+const CREST_COLUMN_MIN_M: f64 = 0.05;
 
 /// Depth of the cap of an outline's extreme, leg bases. Deep enough that the cap holds
 /// the end's curvature across it: both sides seen, the quadric bridges the middle
@@ -780,16 +794,49 @@ pub fn measure_points(
         }
         out
     };
+    // Where the camera saw over the back, its crest is the plane of symmetry an end
+    // seen from one side has its vertex on.
+    let crest = crest_line(
+        &body,
+        hind.centre(),
+        front.centre(),
+        (CREST_COLUMN * spacing).max(CREST_COLUMN_MIN_M),
+        cap,
+    );
     // The vertex of the end surface over runs (every other band: the bands overlap by
     // half), as `([distance outwards, t, z], points, at an end of the runs)`.
-    let end_vertex = |runs: &[(f64, Vec<Sz>)]| -> Option<(Sz, usize, bool)> {
+    let end_vertex = |runs: &[(f64, Vec<Sz>)], forward: bool| -> Option<(Sz, usize, bool)> {
         let pts: Vec<Sz> = runs
             .iter()
             .step_by(2)
             .flat_map(|(_, r)| r.iter().map(|p| [p[2], p[1], p[0]]))
             .collect();
-        let ([z, t, out], n) = cap_top_beyond(&pts, outline_cap, END_REACH)
-            .map(|(p, n, _)| (p, n))
+        // Seen from one side of the crest's plane: the vertex on it.
+        let symmetric = crest.and_then(|c| {
+            let far = kth_largest(pts.iter().map(|p| p[2]), 2);
+            let t_mid = c.t_at(if forward { far } else { -far });
+            let below = pts.iter().filter(|p| p[1] < t_mid).count();
+            let far_side = below.min(pts.len() - below) as f64 / pts.len().max(1) as f64;
+            if far_side < ONE_SIDED_SHARE {
+                symmetric_cap_vertex(&pts, outline_cap, t_mid)
+            } else {
+                None
+            }
+        });
+        // Otherwise the free quadric; a vertex beyond the points' lateral edge, not
+        // reached, is the silhouette, short of it by half a spacing on average (as a
+        // top seen from one side is).
+        let ([z, t, out], n) = symmetric
+            .or_else(|| {
+                cap_top_beyond(&pts, outline_cap, END_REACH).map(|([z, t, out], n, kind)| {
+                    let short = if kind == TopFit::RisesBeyond {
+                        SILHOUETTE_SHORTFALL * spacing
+                    } else {
+                        0.0
+                    };
+                    ([z, t, out + short], n)
+                })
+            })
             .or_else(|| {
                 pts.iter()
                     .max_by(|a, b| a[2].total_cmp(&b[2]))
@@ -857,7 +904,7 @@ pub fn measure_points(
             .filter(|(_, a)| !**a)
             .map(|(r, _)| r.clone())
             .collect();
-        if let Some((b, n, at_end)) = end_vertex(&chest_front) {
+        if let Some((b, n, at_end)) = end_vertex(&chest_front, true) {
             if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
                 notes.push(
                     "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
@@ -872,7 +919,7 @@ pub fn measure_points(
         // The pin bones: the rear-most point of the rear between the trunk's underside
         // and the hips.
         let runs = runs_of(hip_z - 0.9 * chest_depth, hip_z - 0.05 * chest_depth, false);
-        if let Some(([out, t, z], n, _)) = end_vertex(&runs) {
+        if let Some(([out, t, z], n, _)) = end_vertex(&runs, false) {
             pin = Some(([-out, t, z], n));
         }
     }

@@ -332,6 +332,125 @@ pub fn cap_top_beyond(points: &[Sz], cap: f64, t_reach: f64) -> Option<(Sz, usiz
     ))
 }
 
+/// The vertex of an end surface seen from one side of the body's plane of symmetry
+/// `t = t_mid`: `points` are `[z, t, out]` (`out` the distance outwards along the axis),
+/// and a quadric symmetric about that plane, `out = a + b z + c z^2 + d (t - t_mid)^2`,
+/// is fitted (trimmed least squares) to the points within `cap` of the furthest out.
+/// Its maximum lies on the plane, at the height where the fit is furthest out (held to
+/// the fitted points' heights). Returns `[z, t_mid, out]` and the points fitted; `None`
+/// with fewer than eight points in the cap or a fit that is not a maximum across and up.
+///
+/// Seen from one side, an end's points stop short of its crest, where the view grazes
+/// the surface; the free quadric of [`cap_top_beyond`] follows them past their edge to a
+/// vertex anywhere, by a lateral curvature read off the steep near side. The plane of
+/// symmetry fixes where the crest is, and the fit only has to say how far out.
+pub fn symmetric_cap_vertex(points: &[Sz], cap: f64, t_mid: f64) -> Option<(Sz, usize)> {
+    let far = kth_largest(points.iter().map(|p| p[2]), 2);
+    let cap_pts: Vec<Sz> = points
+        .iter()
+        .copied()
+        .filter(|p| p[2] >= far - cap)
+        .collect();
+    if cap_pts.len() < 8 {
+        return None;
+    }
+    let z0 = cap_pts.iter().map(|p| p[0]).sum::<f64>() / cap_pts.len() as f64;
+    let rows: Vec<([f64; 4], f64)> = cap_pts
+        .iter()
+        .map(|p| {
+            let (z, t) = (p[0] - z0, p[1] - t_mid);
+            ([1.0, z, z * z, t * t], p[2])
+        })
+        .collect();
+    let (c, keep) = trimmed_fit::<4>(&rows)?;
+    if !(c[2] < 0.0 && c[3] < 0.0) {
+        return None;
+    }
+    let (lo, hi) = cap_pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[0] - z0), b.max(p[0] - z0))
+        });
+    let z = (-c[1] / (2.0 * c[2])).clamp(lo, hi);
+    let used = keep.iter().filter(|k| **k).count();
+    Some(([z + z0, t_mid, c[0] + c[1] * z + c[2] * z * z], used))
+}
+
+/// The crest of the back as a line across the body frame, `t = t0 + slope * s`: where
+/// the camera saw over the back, the plane of the body's left/right symmetry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrestLine {
+    pub t0: f64,
+    pub slope: f64,
+    /// Columns whose crest was seen and fitted.
+    pub columns: usize,
+}
+
+impl CrestLine {
+    /// The crest's `t` at `s`.
+    pub fn t_at(&self, s: f64) -> f64 {
+        self.t0 + self.slope * s
+    }
+}
+
+/// A crest line needs this many columns whose crest was seen, and this share of the
+/// columns it was looked for in.
+pub const CREST_MIN_COLUMNS: usize = 5;
+pub const CREST_MIN_SHARE: f64 = 0.3;
+
+/// A column's crest counts as seen when its top's cap has points on both sides of the
+/// vertex, each side holding at least this share of the cap's lateral extent.
+pub const CREST_BRACKET: f64 = 0.05;
+
+/// The back's crest line over `s` in `[from, to)`: the points are cut into columns
+/// `width` long, and in each the vertex of the parabola `z(t)` fitted to the top `cap`
+/// ([`cap_vertex`]) is the crest, when seen points lie on both sides of it
+/// ([`CREST_BRACKET`]). A line fitted (trimmed least squares) through the seen crests;
+/// `None` when too few columns saw theirs ([`CREST_MIN_COLUMNS`], [`CREST_MIN_SHARE`]):
+/// a back seen from one side below its crest has none.
+pub fn crest_line(points: &[Sz], from: f64, to: f64, width: f64, cap: f64) -> Option<CrestLine> {
+    if !(width > 0.0 && to > from) {
+        return None;
+    }
+    let n = ((to - from) / width).floor() as usize;
+    if n == 0 {
+        return None;
+    }
+    let mut columns: Vec<Vec<[f64; 2]>> = vec![Vec::new(); n];
+    for p in points {
+        let k = ((p[0] - from) / width).floor();
+        if k >= 0.0 && k < n as f64 {
+            columns[k as usize].push([p[1], p[2]]);
+        }
+    }
+    let crests: Vec<([f64; 2], f64)> = columns
+        .iter()
+        .enumerate()
+        .filter_map(|(k, col)| {
+            let ([t, _], _, inside) = cap_vertex(col, cap)?;
+            let top = kth_largest(col.iter().map(|p| p[1]), 2);
+            let (lo, hi) = col
+                .iter()
+                .filter(|p| p[1] >= top - cap)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                    (a.min(p[0]), b.max(p[0]))
+                });
+            let margin = CREST_BRACKET * (hi - lo);
+            let bracketed = inside && t - lo >= margin && hi - t >= margin;
+            bracketed.then_some(([1.0, from + (k as f64 + 0.5) * width], t))
+        })
+        .collect();
+    if crests.len() < CREST_MIN_COLUMNS || (crests.len() as f64) < CREST_MIN_SHARE * n as f64 {
+        return None;
+    }
+    let (c, _) = trimmed_fit::<2>(&crests)?;
+    Some(CrestLine {
+        t0: c[0],
+        slope: c[1],
+        columns: crests.len(),
+    })
+}
+
 #[cfg(test)]
 mod fit_tests {
     use super::*;
@@ -391,6 +510,79 @@ mod fit_tests {
             .collect();
         let (top, _, kind) = cap_top(&ridge, 0.05).expect("fits");
         assert_eq!(kind, TopFit::Highest, "{top:?}");
+    }
+
+    #[test]
+    fn an_end_seen_from_one_side_has_its_vertex_on_the_plane_of_symmetry() {
+        // The front of an ellipsoid (semi-axes 0.5 along, 0.25 across, 0.35 up; crest at
+        // z 0.9 on the plane t = 0.05), seen on its near side only, up to 7.5 cm short
+        // of the plane: `[z, t, out]` with 2 mm of noise outwards.
+        let (a, b, c, t_mid) = (0.5, 0.25, 0.35, 0.05);
+        let mut end = Vec::new();
+        for i in 0..50 {
+            for j in 0..18 {
+                let (dz, dt) = (i as f64 * 0.01 - 0.25, -0.075 - j as f64 * 0.01);
+                let r = 1.0 - (dz / c).powi(2) - (dt / b).powi(2);
+                if r > 0.0 {
+                    end.push([
+                        0.9 + dz,
+                        t_mid + dt,
+                        a * r.sqrt() + 0.002 * jitter(i * 18 + j),
+                    ]);
+                }
+            }
+        }
+        let ([z, t, out], n) = symmetric_cap_vertex(&end, 0.1, t_mid).expect("fits");
+        assert!(n > 50, "{n}");
+        assert_eq!(t, t_mid);
+        assert!(
+            (out - a).abs() < 0.006 && (z - 0.9).abs() < 0.02,
+            "{z} {out}"
+        );
+        // The seen points stop short of the crest by the curvature across the end.
+        let seen = kth_largest(end.iter().map(|p| p[2]), 1);
+        assert!(a - seen > 0.02, "{seen}");
+        // A hollow has no maximum; too few points, no fit.
+        let hollow: Vec<Sz> = (0..100)
+            .map(|k| {
+                let (z, t) = ((k / 10) as f64 * 0.01, (k % 10) as f64 * 0.01);
+                [
+                    z,
+                    t,
+                    0.3 + 2.0 * (z - 0.05).powi(2) + 2.0 * (t - 0.2).powi(2),
+                ]
+            })
+            .collect();
+        assert!(symmetric_cap_vertex(&hollow, 0.1, 0.2).is_none());
+        assert!(symmetric_cap_vertex(&end[..7], 0.1, t_mid).is_none());
+    }
+
+    #[test]
+    fn a_back_seen_over_its_crest_gives_its_line_and_one_seen_below_it_none() {
+        // A back whose crest runs along t = 0.02 + 0.05 s, rounded across it.
+        let crest = |s: f64| 0.02 + 0.05 * s;
+        let back = |t_from: f64, t_to: f64| -> Vec<Sz> {
+            let mut pts = Vec::new();
+            for i in 0..100 {
+                let s = i as f64 * 0.01 - 0.5;
+                let mut t = crest(s) + t_from;
+                while t <= crest(s) + t_to {
+                    pts.push([s, t, 1.3 - 2.0 * (t - crest(s)).powi(2)]);
+                    t += 0.01;
+                }
+            }
+            pts
+        };
+        let line = crest_line(&back(-0.25, 0.25), -0.4, 0.4, 0.05, 0.05).expect("seen");
+        assert_eq!(line.columns, 16);
+        assert!(
+            (line.t0 - 0.02).abs() < 0.002 && (line.slope - 0.05).abs() < 0.005,
+            "{line:?}"
+        );
+        assert!((line.t_at(0.5) - crest(0.5)).abs() < 0.003);
+        // Seen from one side, below the crest: the top of each column is its edge.
+        assert!(crest_line(&back(-0.3, -0.06), -0.4, 0.4, 0.05, 0.05).is_none());
+        assert!(crest_line(&back(-0.25, 0.25), 0.4, -0.4, 0.05, 0.05).is_none());
     }
 
     #[test]
