@@ -84,6 +84,48 @@ fn classify_offline(
     (clouds, dets)
 }
 
+/// How many points of `out` come from each class of the scene's clusters (a point found
+/// by its coordinates in the clusters cloud), and how many from the cluster `label`.
+fn classes_in(f: &SimFrame, out: &Cloud, label: u32) -> (Vec<(&'static str, usize)>, usize) {
+    let labels = f.clusters.field("label").expect("label").to_u32_vec();
+    let key = |p: &[f32; 3]| [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
+    let of: std::collections::HashMap<[u32; 3], u32> = f
+        .clusters
+        .points()
+        .iter()
+        .zip(&labels)
+        .map(|(p, &l)| (key(p), l))
+        .collect();
+    let mut counts: Vec<(&'static str, usize)> = Vec::new();
+    let mut own = 0;
+    for p in out.points() {
+        let l = *of.get(&key(p)).expect("an input point");
+        own += usize::from(l == label);
+        let class = f.truth[l as usize].class;
+        match counts.iter_mut().find(|c| c.0 == class) {
+            Some(c) => c.1 += 1,
+            None => counts.push((class, 1)),
+        }
+    }
+    (counts, own)
+}
+
+/// `out` holds every point of the animal's cluster `label` and otherwise only pieces of
+/// the animal (clusters the scene's clutter split off it, which join it).
+fn the_animal_with_its_pieces(f: &SimFrame, out: &Cloud, label: u32) {
+    let (counts, own) = classes_in(f, out, label);
+    assert_eq!(
+        own, f.truth[label as usize].len,
+        "every point of the animal's cluster"
+    );
+    assert!(
+        counts
+            .iter()
+            .all(|c| c.0 == "animal" || c.0 == "animal_part"),
+        "nothing but the animal: {counts:?}"
+    );
+}
+
 #[test]
 fn offline_the_animal_goes_on_with_its_detection() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -96,11 +138,7 @@ fn offline_the_animal_goes_on_with_its_detection() {
             .expect("an animal cluster");
         let (clouds, dets) = classify_offline(dir.path(), &f.clusters, &viewpoint_arg(&f));
         assert_eq!(clouds.len(), 1, "{name}: one animal cloud");
-        assert_eq!(
-            clouds[0].len(),
-            animal.len,
-            "{name}: exactly the animal's points"
-        );
+        the_animal_with_its_pieces(&f, &clouds[0], animal.label);
         assert!(
             clouds[0].field("label").is_none(),
             "the label field is dropped"
@@ -122,6 +160,90 @@ fn offline_the_animal_goes_on_with_its_detection() {
             "the box holds the cloud"
         );
     }
+}
+
+/// The animal's cluster cut in two at 85 % of its height (the back above a crush's top
+/// rail, a cluster of its own): the accepted part comes with the other, unless
+/// `pieces.join_m` is 0.
+#[test]
+fn offline_the_animal_comes_with_the_strip_a_rail_cut_off() {
+    use livestock_perception::cloud::Field;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let f = scene(Species::Cattle, 1);
+    let animal = f
+        .truth
+        .iter()
+        .position(|t| t.class == "animal")
+        .expect("an animal cluster");
+    let mut labels = f.clusters.field("label").expect("label").to_u32_vec();
+    let top = (0..f.clusters.len())
+        .filter(|&i| labels[i] as usize == animal)
+        .map(|i| f.clusters.points()[i][2])
+        .fold(f32::MIN, f32::max);
+    let strip_label = f.truth.len() as u32;
+    let mut strip = 0;
+    for (i, p) in f.clusters.points().iter().enumerate() {
+        if labels[i] as usize == animal && p[2] > 0.85 * top {
+            labels[i] = strip_label;
+            strip += 1;
+        }
+    }
+    assert!(strip > 20, "{strip} points above the cut");
+    let mut cut = f.clusters.clone();
+    cut.remove_field("label");
+    cut.add_field(Field::from_u32("label", &labels))
+        .expect("one per point");
+    let (clouds, _) = classify_offline(dir.path(), &cut, &viewpoint_arg(&f));
+    assert_eq!(clouds.len(), 1);
+    let mut whole = f.clone();
+    whole.clusters = cut.clone();
+    whole.truth.push(f.truth[animal].clone());
+    let (counts, band) = classes_in(&whole, &clouds[0], animal as u32);
+    let (_, above) = classes_in(&whole, &clouds[0], strip_label);
+    assert_eq!(
+        (band, above),
+        (f.truth[animal].len - strip, strip),
+        "the band and the strip"
+    );
+    assert!(
+        counts
+            .iter()
+            .all(|c| c.0 == "animal" || c.0 == "animal_part"),
+        "{counts:?}"
+    );
+    let input = dir.path().join("cut.pcd");
+    write_cloud(&input, &cut).expect("writes");
+    let bag = dir.path().join("alone.mcap");
+    let out = run(
+        NODE,
+        &[
+            "--input",
+            s(&input),
+            "--output",
+            s(&bag),
+            "--ros-args",
+            "-p",
+            &viewpoint_arg(&f),
+            "-p",
+            "pieces.join_m:=0.0",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let alone: Vec<Cloud> = BagReader::open(&bag)
+        .expect("bag opens")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.topic() == "/barn/animal/points")
+        .map(|m| m.decode_cloud().expect("PointCloud2"))
+        .collect();
+    assert_eq!(alone.len(), 1);
+    // Without the join, one of the two goes on alone (here the back above the cut).
+    let (_, band) = classes_in(&whole, &alone[0], animal as u32);
+    let (_, above) = classes_in(&whole, &alone[0], strip_label);
+    assert!(
+        (band, above) == (f.truth[animal].len - strip, 0) || (band, above) == (0, strip),
+        "one part alone: {band} + {above} points"
+    );
+    assert_eq!(band + above, alone[0].len());
 }
 
 #[test]
@@ -444,7 +566,7 @@ fn over_dds_clusters_in_animal_and_detections_out() {
         .iter()
         .find(|t| t.class == "animal")
         .expect("an animal cluster")
-        .len;
+        .label;
     let labels = f.clusters.field("label").expect("label").to_u32_vec();
     let keep: Vec<usize> = (0..f.clusters.len())
         .filter(|&i| !f.truth[labels[i] as usize].class.contains("animal"))
@@ -519,7 +641,7 @@ fn over_dds_clusters_in_animal_and_detections_out() {
     assert_eq!(clouds.len() + dets.len(), 6);
     assert!(!clouds.is_empty(), "an animal cloud");
     for c in &clouds {
-        assert_eq!(c.len(), animal, "exactly the animal's points");
+        the_animal_with_its_pieces(&f, c, animal);
         assert_eq!(c.stamp_ns, t1 as i64, "only for the frame with the animal");
     }
     let stamp = |d: &Detection3DArray| {

@@ -5,8 +5,10 @@
 //! every field but `label`, same header) and `animal/detections`
 //! (vision_msgs/msg/Detection3DArray: for the accepted cluster one Detection3D, class id
 //! the species, score the classifier's confidence, the axis-aligned 3-D box in the ground
-//! frame). Rejected clusters are dropped; a frame with no animal publishes no cloud and
-//! an empty detections array. Offline: `vfh_classifier --input clusters.mcap --output
+//! frame). The accepted cluster comes with its pieces: the other clusters near it and
+//! inside its footprint (`pieces.*`; the strips a crush's rails leave, see
+//! `livestock_perception::segment::pieces`). Rejected clusters are dropped; a frame with
+//! no animal publishes no cloud and an empty detections array. Offline: `vfh_classifier --input clusters.mcap --output
 //! animal.mcap`. See `livestock_perception::classify` for the method and the library.
 
 use livestock_perception::classify::classifier::param_specs;
@@ -19,10 +21,12 @@ use livestock_perception::msg::{
 };
 use livestock_perception::node::{self, qos, NodeInfo, Outbox, Port, Processor};
 use livestock_perception::params::{ParamError, Params};
+use livestock_perception::segment::{labelled_with_pieces, pieces, PieceParams};
 use std::process::ExitCode;
 
 struct VfhClassifier {
     classifier: Classifier,
+    pieces: PieceParams,
 }
 
 /// The detection of an accepted cluster of `points`.
@@ -83,15 +87,7 @@ impl Processor for VfhClassifier {
             detections: Vec::new(),
         };
         if let Some(d) = decisions.iter().find(|d| d.accepted) {
-            let labels = cloud
-                .field("label")
-                .map(|f| f.to_u32_vec())
-                .ok_or("the clusters cloud has no label field")?;
-            let indices: Vec<usize> = (0..cloud.len())
-                .filter(|&i| {
-                    labels[i] == d.label && cloud.points()[i].iter().all(|c| c.is_finite())
-                })
-                .collect();
+            let indices = labelled_with_pieces(&cloud, d.label, &self.pieces)?;
             let mut animal = cloud.select(&indices);
             animal.remove_field("label");
             detections
@@ -117,14 +113,17 @@ fn build(p: &Params) -> Result<VfhClassifier, ParamError> {
             value: p.string(name).unwrap_or_default().to_string(),
         }
     })?;
-    Ok(VfhClassifier { classifier })
+    Ok(VfhClassifier {
+        classifier,
+        pieces: PieceParams::from_params(p)?,
+    })
 }
 
 fn info() -> NodeInfo {
     NodeInfo {
         name: "vfh_classifier",
         summary: "picks the animal among the clusters: VFH signatures (PCL's VFHSignature308) matched against a model library",
-        params: param_specs(),
+        params: param_specs().into_iter().chain(pieces::param_specs()).collect(),
         inputs: vec![Port {
             key: "input",
             topic: "clusters",
@@ -138,7 +137,7 @@ fn info() -> NodeInfo {
                 topic: "animal/points",
                 type_name: PointCloud2::TYPE_NAME,
                 qos: qos::CLOUD_OUT,
-                description: "the accepted cluster (the animal), ground frame",
+                description: "the accepted cluster (the animal) with its pieces, ground frame",
             },
             Port {
                 key: "detections",

@@ -49,7 +49,7 @@ use crate::params::{
 };
 pub use cluster::{euclidean_clusters, ClusterError, ClusterParams, Clusters};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-pub use pieces::{join_pieces, PieceParams};
+pub use pieces::{join_pieces, labelled_with_pieces, PieceParams};
 pub use ransac::{fit_plane, least_squares_plane, AxisConstraint, PlaneFit, RansacParams, Refit};
 use thiserror::Error;
 

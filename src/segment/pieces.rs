@@ -22,6 +22,10 @@
 //! one-sided view sees less than half the animal's width, and the back's strip reaches
 //! deeper than the flank's band: 0.8 of it across, not all.
 
+use crate::cloud::Cloud;
+use crate::params::{
+    double_range, with_ranges, ParamError, ParamRange, ParamSpec, ParamValue, Params,
+};
 use crate::spatial::PointTree;
 
 /// How pieces join an object.
@@ -49,6 +53,81 @@ impl Default for PieceParams {
             along_share: 0.5,
         }
     }
+}
+
+impl PieceParams {
+    /// The parameters `pieces.*` of a node that joins an object's pieces
+    /// ([`param_specs`]), each checked, naming the bad one.
+    pub fn from_params(p: &Params) -> Result<PieceParams, ParamError> {
+        let ranged = |name: &str, hi: f64| -> Result<f64, ParamError> {
+            let v = p.f64(name)?;
+            if v.is_finite() && (0.0..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(ParamError::Invalid {
+                    name: name.into(),
+                    reason: format!("must be in [0, {hi}]"),
+                    value: v.to_string(),
+                })
+            }
+        };
+        Ok(PieceParams {
+            join_m: ranged("pieces.join_m", 10.0)?,
+            margin_m: ranged("pieces.margin_m", 10.0)?,
+            share: ranged("pieces.share", 1.0)?,
+            along_share: ranged("pieces.along_share", 1.0)?,
+        })
+    }
+}
+
+/// The parameters of a node that joins the accepted object's pieces (the defaults of
+/// [`PieceParams`]); `pieces.join_m` 0 turns the joining off.
+pub fn param_specs() -> Vec<ParamSpec> {
+    let d = PieceParams::default();
+    let dbl = |name: &str, v: f64, doc: &str| ParamSpec::new(name, ParamValue::Double(v), doc);
+    let specs = vec![
+        dbl("pieces.join_m", d.join_m, "other clusters coming within this distance (m) of the accepted one, and inside its footprint, are its pieces and join it (the strips a crush's rails leave); 0: off"),
+        dbl("pieces.margin_m", d.margin_m, "the accepted cluster's footprint box (its ground projection along its principal axes) grown by this (m) on every side"),
+        dbl("pieces.share", d.share, "least share of a piece's points inside the footprint across its long axis, [0, 1]"),
+        dbl("pieces.along_share", d.along_share, "least share of a piece's points inside the footprint along its long axis, [0, 1]"),
+    ];
+    with_ranges(specs, &RANGES)
+}
+
+/// The limits of [`param_specs`].
+pub const RANGES: [(&str, ParamRange); 4] = [
+    ("pieces.join_m", double_range(0.0, 10.0)),
+    ("pieces.margin_m", double_range(0.0, 10.0)),
+    ("pieces.share", double_range(0.0, 1.0)),
+    ("pieces.along_share", double_range(0.0, 1.0)),
+];
+
+/// The points of cluster `label` of a labelled clusters cloud (a `uint32` field
+/// `label`, ground-aligned, as the segmenter publishes it) with its pieces among the
+/// other clusters ([`join_pieces`]; none when `params.join_m` is 0), as indices into
+/// the cloud: the cluster's first, then each piece's. Points with a coordinate that is
+/// not finite belong to no cluster. `Err` when the cloud has no label field.
+pub fn labelled_with_pieces(
+    cloud: &Cloud,
+    label: u32,
+    params: &PieceParams,
+) -> Result<Vec<usize>, String> {
+    let labels = cloud
+        .field("label")
+        .map(|f| f.to_u32_vec())
+        .ok_or("the clusters cloud has no label field")?;
+    let mut groups: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    for (i, p) in cloud.points().iter().enumerate() {
+        if p.iter().all(|c| c.is_finite()) {
+            groups.entry(labels[i]).or_default().push(i);
+        }
+    }
+    let object = groups.remove(&label).unwrap_or_default();
+    if params.join_m <= 0.0 || object.is_empty() {
+        return Ok(object);
+    }
+    let others: Vec<Vec<usize>> = groups.into_values().collect();
+    Ok(join_pieces(cloud.points(), &object, &others, params).0)
 }
 
 /// The footprint box of an object's points: their ground projection (x, y) along its
@@ -232,6 +311,40 @@ mod tests {
         let others = vec![in_front, strip.clone(), beside];
         let (joined, n) = join_pieces(&pts, &band, &others, &PieceParams::default());
         assert_eq!((joined.len(), n), (band.len() + strip.len(), 1));
+    }
+
+    #[test]
+    fn a_labelled_cluster_comes_with_its_pieces_unless_joining_is_off() {
+        use crate::cloud::Field;
+        let mut pts = Vec::new();
+        let band = block(&mut pts, [-0.8, -0.25, 0.7], [0.8, 0.25, 1.0]);
+        let strip = block(&mut pts, [-0.8, -0.2, 1.08], [0.8, 0.2, 1.2]);
+        let beside = block(&mut pts, [-0.2, 0.3, 0.0], [0.2, 0.6, 1.7]);
+        let mut labels = vec![0u32; pts.len()];
+        for (group, label) in [(&strip, 1), (&beside, 2), (&band, 7)] {
+            for &i in group.iter() {
+                labels[i] = label;
+            }
+        }
+        // A point of the band that is not finite belongs to no cluster.
+        pts[band[0]][2] = f32::NAN;
+        let mut cloud = Cloud::new(pts);
+        cloud
+            .add_field(Field::from_u32("label", &labels))
+            .expect("one per point");
+        let d = PieceParams::default();
+        let joined = labelled_with_pieces(&cloud, 7, &d).expect("labelled");
+        assert_eq!(joined.len(), band.len() - 1 + strip.len());
+        assert_eq!(joined[..band.len() - 1], band[1..]);
+        let off = PieceParams { join_m: 0.0, ..d };
+        assert_eq!(
+            labelled_with_pieces(&cloud, 7, &off).expect("labelled"),
+            band[1..]
+        );
+        assert!(labelled_with_pieces(&cloud, 9, &d)
+            .expect("labelled")
+            .is_empty());
+        assert!(labelled_with_pieces(&Cloud::new(vec![[0.0; 3]]), 0, &d).is_err());
     }
 
     #[test]
