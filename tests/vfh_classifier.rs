@@ -53,22 +53,24 @@ fn classify_offline(
     clusters: &Cloud,
     viewpoint: &str,
 ) -> (Vec<Cloud>, Vec<Detection3DArray>) {
+    classify_offline_with(dir, clusters, &[viewpoint])
+}
+
+/// [`classify_offline`] with the parameters `params` (each `name:=value`).
+fn classify_offline_with(
+    dir: &Path,
+    clusters: &Cloud,
+    params: &[&str],
+) -> (Vec<Cloud>, Vec<Detection3DArray>) {
     let input = dir.join("clusters.pcd");
     let bag = dir.join("animal.mcap");
     let _ = std::fs::remove_file(&bag);
     write_cloud(&input, clusters).expect("writes");
-    let out = run(
-        NODE,
-        &[
-            "--input",
-            s(&input),
-            "--output",
-            s(&bag),
-            "--ros-args",
-            "-p",
-            viewpoint,
-        ],
-    );
+    let mut args = vec!["--input", s(&input), "--output", s(&bag), "--ros-args"];
+    for p in params {
+        args.extend(["-p", p]);
+    }
+    let out = run(NODE, &args);
     assert!(out.status.success(), "{}", text(&out));
     let (mut clouds, mut dets) = (Vec::new(), Vec::new());
     for m in BagReader::open(&bag).expect("bag opens") {
@@ -211,30 +213,11 @@ fn offline_the_animal_comes_with_the_strip_a_rail_cut_off() {
             .all(|c| c.0 == "animal" || c.0 == "animal_part"),
         "{counts:?}"
     );
-    let input = dir.path().join("cut.pcd");
-    write_cloud(&input, &cut).expect("writes");
-    let bag = dir.path().join("alone.mcap");
-    let out = run(
-        NODE,
-        &[
-            "--input",
-            s(&input),
-            "--output",
-            s(&bag),
-            "--ros-args",
-            "-p",
-            &viewpoint_arg(&f),
-            "-p",
-            "pieces.join_m:=0.0",
-        ],
+    let (alone, _) = classify_offline_with(
+        dir.path(),
+        &cut,
+        &[&viewpoint_arg(&f), "pieces.join_m:=0.0"],
     );
-    assert!(out.status.success(), "{}", text(&out));
-    let alone: Vec<Cloud> = BagReader::open(&bag)
-        .expect("bag opens")
-        .map(|m| m.expect("message"))
-        .filter(|m| m.topic() == "/barn/animal/points")
-        .map(|m| m.decode_cloud().expect("PointCloud2"))
-        .collect();
     assert_eq!(alone.len(), 1);
     // Without the join, one of the two goes on alone (here the back above the cut).
     let (_, band) = classes_in(&whole, &alone[0], animal as u32);
