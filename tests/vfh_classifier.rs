@@ -401,6 +401,9 @@ fn bad_parameters_exit_non_zero_naming_them() {
         ("model_file", "/nonexistent/model.txt"),
         ("model_min", "1.5"),
         ("model_reject", "-0.1"),
+        ("pieces.join_m", "-0.1"),
+        ("pieces.share", "1.5"),
+        ("pieces.along_share", "nan"),
     ] {
         let out = run(
             NODE,
