@@ -341,13 +341,14 @@ fn one_side_sequence_widths_and_girth_are_right_or_nan() {
 /// Walks past the camera above one side (`accuracy --cattle 6 --sheep 3 --seed
 /// 20261224 --mode sequence`): the back is seen over its crest, and the ends, seen from
 /// one side, have their vertices read on the crest's plane
-/// (`measure::profile::symmetric_cap_vertex`). Body length 0.50 % (ellipsoids) and
-/// 1.34 % (loft) on these animals; on seeds 9001 and 31001 (10 cattle + 5 sheep) it was
-/// 1.94 / 1.72 % and 4.75 / 2.83 % with the free quadric (README, Sequence).
+/// (`measure::profile::symmetric_cap_vertex`). Body length 0.43 % (ellipsoids, 1 not
+/// measured) and 1.14 % (loft) on these animals; 1.20 % and 2.88 % with the free
+/// quadric, and 5 and 4 not measured while the girth section was placed behind the
+/// walk's smeared leg column by its whole length (`LEG_COLUMN_MAX`).
 #[test]
 fn a_walk_past_one_camera_reads_the_ends_on_the_crest_plane() {
     let params = MeasureParams::default();
-    for (trunk, length) in [(Trunk::Ellipsoids, 0.01), (Trunk::Loft, 0.016)] {
+    for (trunk, length) in [(Trunk::Ellipsoids, 0.01), (Trunk::Loft, 0.014)] {
         let mut outcomes = Vec::new();
         for (species, n) in [(Species::Cattle, 6), (Species::Sheep, 3)] {
             for i in 0..n {
@@ -367,7 +368,7 @@ fn a_walk_past_one_camera_reads_the_ends_on_the_crest_plane() {
                 ("chest_depth", f64::NAN, 9),
                 ("chest_width", f64::NAN, 9),
                 ("rump_width", f64::NAN, 9),
-                ("body_length", length, 6),
+                ("body_length", length, 2),
                 ("heart_girth", f64::NAN, 9),
             ],
         );

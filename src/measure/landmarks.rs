@@ -82,6 +82,19 @@ const RUMP_CUT: f64 = 0.3;
 /// A gap along the axis this long (leg bases) ends the trunk's outline in a band.
 const GAP: f64 = 0.06;
 
+/// Longest a standing pair of legs' column is along the axis, leg bases (0.07-0.18 on
+/// the rig's and the frame's animals of seeds 9001 and 31001, both trunks). The column
+/// of a walk's model holds the legs of every pose (0.45-0.57 of the base), and the
+/// sections placed behind it by its length fell onto the hind legs: the girth and rump
+/// sections are placed as from a column this long.
+const LEG_COLUMN_MAX: f64 = 0.2;
+
+/// A leg column's length along the axis for placing the sections by it, at most
+/// [`LEG_COLUMN_MAX`] leg bases.
+fn leg_width(column: &Column, base: f64) -> f64 {
+    column.width().min(LEG_COLUMN_MAX * base)
+}
+
 /// The front outline is read from this fraction of the chest depth above the chest
 /// floor (below, the brisket curves back under the chest).
 const FRONT_FROM: f64 = 0.3;
@@ -555,8 +568,9 @@ pub fn measure_points(
     let back_seen_z = reported("back_height", back_z, back_kind);
 
     // 6. Girth section.
-    let girth_s = front.s_min - params.girth_behind * front.width();
-    let half = (params.section_half * front.width()).max(0.5 * params.band_m);
+    let front_width = leg_width(&front, base);
+    let girth_s = front.s_min - params.girth_behind * front_width;
+    let half = (params.section_half * front_width).max(0.5 * params.band_m);
     let section: Vec<[f64; 2]> = body
         .iter()
         .filter(|p| (p[0] - girth_s).abs() <= half && p[2] > super::profile::LEG_BAND[1] * height)
@@ -674,10 +688,8 @@ pub fn measure_points(
     let mut rump = SectionLoop::default();
     let mut rump_width = f64::NAN;
     if let Some((h, _)) = hip {
-        let ahead = (
-            hind.s_max + 0.5 * hind.width(),
-            hind.s_max + 1.5 * hind.width(),
-        );
+        let hind_width = leg_width(&hind, base);
+        let ahead = (hind.s_max + 0.5 * hind_width, hind.s_max + 1.5 * hind_width);
         let underside = kth_smallest(
             body.iter()
                 .filter(|p| p[0] >= ahead.0 && p[0] <= ahead.1)
