@@ -37,6 +37,13 @@ pub fn kth_largest(values: impl Iterator<Item = f64>, k: usize) -> f64 {
     *v.select_nth_unstable_by(i, |a, b| b.total_cmp(a)).1
 }
 
+/// The smallest and largest of `values` (`(inf, -inf)` when there are none).
+fn extent(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    })
+}
+
 /// The `k`-th smallest of `values` (see [`kth_largest`]).
 pub fn kth_smallest(values: impl Iterator<Item = f64>, k: usize) -> f64 {
     -kth_largest(values.map(|x| -x), k)
@@ -225,11 +232,7 @@ pub fn cap_vertex(points: &[[f64; 2]], cap: f64) -> Option<([f64; 2], usize, boo
         .collect();
     let (c, keep) = trimmed_fit::<3>(&rows)?;
     let used = keep.iter().filter(|k| **k).count();
-    let (lo, hi) = cap_pts
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p[0] - u0), b.max(p[0] - u0))
-        });
+    let (lo, hi) = extent(cap_pts.iter().map(|p| p[0] - u0));
     let f = |u: f64| c[0] + c[1] * u + c[2] * u * u;
     if c[2] < 0.0 {
         let u = -c[1] / (2.0 * c[2]);
@@ -366,11 +369,7 @@ pub fn symmetric_cap_vertex(points: &[Sz], cap: f64, t_mid: f64) -> Option<(Sz, 
     if !(c[2] < 0.0 && c[3] < 0.0) {
         return None;
     }
-    let (lo, hi) = cap_pts
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p[0] - z0), b.max(p[0] - z0))
-        });
+    let (lo, hi) = extent(cap_pts.iter().map(|p| p[0] - z0));
     let z = (-c[1] / (2.0 * c[2])).clamp(lo, hi);
     let used = keep.iter().filter(|k| **k).count();
     Some(([z + z0, t_mid, c[0] + c[1] * z + c[2] * z * z], used))
@@ -429,12 +428,7 @@ pub fn crest_line(points: &[Sz], from: f64, to: f64, width: f64, cap: f64) -> Op
         .filter_map(|(k, col)| {
             let ([t, _], _, inside) = cap_vertex(col, cap)?;
             let top = kth_largest(col.iter().map(|p| p[1]), 2);
-            let (lo, hi) = col
-                .iter()
-                .filter(|p| p[1] >= top - cap)
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                    (a.min(p[0]), b.max(p[0]))
-                });
+            let (lo, hi) = extent(col.iter().filter(|p| p[1] >= top - cap).map(|p| p[0]));
             let margin = CREST_BRACKET * (hi - lo);
             let bracketed = inside && t - lo >= margin && hi - t >= margin;
             bracketed.then_some(([1.0, from + (k as f64 + 0.5) * width], t))
