@@ -55,6 +55,7 @@ usage:
                         [--max-distance D] [--size-weight W] [--sample-points N]
                         [--mesh FILE|none] [--mesh-scenes M] [--min-votes N]
                         [--standing-bonus N] [--solid-fill F] [--behind-m M]
+                        [--front-ratio R]
   vfh_library dump -o FILE.tsv [--scenes N] [--mesh-scenes M] [--seed S] [--mesh FILE|none]
                    [--neighbours K] [--library LIB] [--model MODEL|none]
   vfh_library bench [--library LIB] [--queries N]
@@ -517,6 +518,7 @@ fn classifier(a: &Args) -> Result<Classifier> {
         ("--model-min", &mut params.model_min),
         ("--model-ratio", &mut params.model_ratio),
         ("--model-reject", &mut params.model_reject),
+        ("--front-ratio", &mut params.front_ratio),
     ] {
         if let Some(v) = a.flags.get(flag) {
             let v: f64 = v.parse().with_context(|| format!("{flag}: not a number"))?;
@@ -550,6 +552,7 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
             "--standing-bonus",
             "--solid-fill",
             "--behind-m",
+            "--front-ratio",
         ],
         &[],
     )?;

@@ -11,7 +11,10 @@
 //! [`DEFAULT_MODEL`]) then has the last word: its likeliest cluster, at least
 //! `model_min` likely, replaces the votes' choice when that one is less than
 //! `model_ratio` as likely (or there is none), and the votes' choice is dropped when the
-//! model gives it under `model_reject` (off by default).
+//! model gives it under `model_reject` (off by default). Last, a cluster in front of the
+//! choice, partly hiding it, that both the library (an animal vote) and the model (at
+//! least `front_ratio` of the choice's probability) take for an animal is the animal:
+//! the one behind it is a second animal.
 
 use super::boost::{BoostError, Model};
 use super::library::{Library, LibraryError, Neighbour, Scale, ScaleWeights, Search};
@@ -69,6 +72,7 @@ pub const DEFAULT_MODEL: &str = include_str!("../../models/vfh_model.txt");
 /// | `model_min` | 0.3 | the model's likeliest cluster, at least this likely an animal, ... |
 /// | `model_ratio` | 0.5 | ... is accepted instead of the neighbours' choice when that one is less than this share as likely (or there is none) |
 /// | `model_reject` | 0 (off) | the neighbours' choice is rejected when the model gives it less than this (and no cluster reaches `model_min`) |
+/// | `front_ratio` | 0.8 | the choice gives way to a cluster in front of it (bearings overlapping, its nearest point more than `behind_m` nearer) with an animal entry among its `k` neighbours that the model gives at least `model_min` and at least this share of the choice's probability: the animal in front is the one to measure, the one it partly hides a second animal; 0: off |
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClassifierParams {
     /// Path of a library file; empty: [`DEFAULT_LIBRARY`].
@@ -128,6 +132,9 @@ pub struct ClassifierParams {
     pub model_ratio: f64,
     /// Probability under which the neighbours' choice is rejected.
     pub model_reject: f64,
+    /// Share of the choice's probability from which a likely animal in front of it
+    /// takes its place; 0: off.
+    pub front_ratio: f64,
 }
 
 impl Default for ClassifierParams {
@@ -161,6 +168,7 @@ impl Default for ClassifierParams {
             model_min: 0.3,
             model_ratio: 0.5,
             model_reject: 0.0,
+            front_ratio: 0.8,
         }
     }
 }
@@ -259,6 +267,7 @@ impl ClassifierParams {
             model_min: weight("model_min")?,
             model_ratio: weight("model_ratio")?,
             model_reject: weight("model_reject")?,
+            front_ratio: weight("front_ratio")?,
         })
     }
 }
@@ -295,13 +304,15 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("model_min", ParamValue::Double(d.model_min), "the model's likeliest cluster, at least this likely an animal, is accepted instead of the votes' choice when that one is less than model_ratio as likely (or there is none)"),
         ParamSpec::new("model_ratio", ParamValue::Double(d.model_ratio), "see model_min"),
         ParamSpec::new("model_reject", ParamValue::Double(d.model_reject), "the votes' choice is rejected when the model gives it less than this probability of being an animal (and no cluster reaches model_min); 0: never"),
+        ParamSpec::new("front_ratio", ParamValue::Double(d.front_ratio), "the choice gives way to a cluster in front of it (bearings overlapping, more than behind_m nearer) with an animal entry among its k neighbours that the model gives at least model_min and at least this share of the choice's probability (the animal in front; the one it hides is a second animal); 0: off"),
     ];
     with_ranges(specs, &RANGES)
 }
 
 /// The limits of the classifier's numeric parameters.
-pub const RANGES: [(&str, ParamRange); 24] = [
+pub const RANGES: [(&str, ParamRange); 25] = [
     ("model_reject", double_range(0.0, 1.0)),
+    ("front_ratio", double_range(0.0, 1.0)),
     ("model_min", double_range(0.0, 1.0)),
     ("model_ratio", double_range(0.0, 1.0)),
     ("min_votes", int_range(1, 100)),
@@ -721,6 +732,9 @@ impl Classifier {
                 q.is_nan() || q >= self.params.model_reject
             }),
         };
+        // A likely animal in front of the choice, partly hiding it, is the animal; the
+        // choice a second one behind it.
+        let best = best.map(|b| self.in_front(&decisions, &outlines, b).unwrap_or(b));
         if let Some(i) = best {
             // The accepted cluster's own, exact signature (PCL's, every point) gives its
             // species, distance and confidence when it was ranked on a sample.
@@ -746,6 +760,40 @@ impl Classifier {
 }
 
 impl Classifier {
+    /// The nearest cluster in front of `chosen` (bearings overlapping, its nearest point
+    /// more than `behind_m` nearer) with an animal entry among its neighbours that the
+    /// model gives at least `model_min` and at least `front_ratio` of the choice's
+    /// probability; `None` when there is none, or the rule is off.
+    fn in_front(
+        &self,
+        decisions: &[Decision],
+        outlines: &[Option<Silhouette>],
+        chosen: usize,
+    ) -> Option<usize> {
+        let p = &self.params;
+        if p.front_ratio <= 0.0 || p.behind_m <= 0.0 {
+            return None;
+        }
+        let behind = outlines.get(chosen)?.as_ref()?;
+        let q = decisions[chosen].animal_probability;
+        decisions
+            .iter()
+            .zip(outlines)
+            .enumerate()
+            .filter(|&(j, (d, o))| {
+                j != chosen
+                    && d.animal_votes > 0
+                    && d.animal_probability >= p.model_min
+                    && (q.is_nan() || d.animal_probability >= p.front_ratio * q)
+                    && o.as_ref().is_some_and(|a| {
+                        f64::from(behind.near_m - a.near_m) > p.behind_m
+                            && bearings_overlap(a, behind)
+                    })
+            })
+            .min_by(|a, b| a.1 .0.range_m.total_cmp(&b.1 .0.range_m))
+            .map(|(j, _)| j)
+    }
+
     /// The cheap shape test before any normal is estimated: false for a cluster no
     /// animal could be (too high, too long, too short, flat like a wall or a floor, too
     /// low, or upright and thin like a standing person).
@@ -1230,6 +1278,63 @@ mod tests {
             }
         }
         v
+    }
+
+    #[test]
+    fn a_likely_animal_in_front_of_the_choice_takes_its_place() {
+        let c = Classifier::new(ClassifierParams::default()).expect("the shipped library loads");
+        let decision = |votes, p| Decision {
+            label: 0,
+            points: 500,
+            class: None,
+            species: None,
+            distance: 100.0,
+            confidence: 0.0,
+            animal_votes: votes,
+            candidate: votes >= 3,
+            standing: true,
+            range_m: f64::NAN,
+            low_fill: f64::NAN,
+            solid: false,
+            behind: false,
+            animal_probability: p,
+            accepted: false,
+        };
+        let seen = |bearing: [f32; 2], near_m| {
+            Some(Silhouette {
+                bearing,
+                near_m,
+                ..Silhouette::default()
+            })
+        };
+        // 0: the votes' choice, 3.4 m away; 1: a likely animal in front of it, partly
+        // hiding it; 2: a likelier cluster beside the view, nearer still.
+        let decisions = [decision(9, 0.9), decision(2, 0.85), decision(2, 0.99)];
+        let outlines = [
+            seen([-0.2, 0.2], 3.4),
+            seen([-0.1, 0.3], 1.8),
+            seen([0.5, 0.7], 1.0),
+        ];
+        assert_eq!(c.in_front(&decisions, &outlines, 0), Some(1));
+        // Not in front: too little nearer, or not overlapping the choice's bearings.
+        let close = [outlines[0], seen([-0.1, 0.3], 3.2), outlines[2]];
+        assert_eq!(c.in_front(&decisions, &close, 0), None);
+        // Less likely than front_ratio of the choice, or no animal entry among its
+        // neighbours (a bale the model took for an animal), or the rule off.
+        let unlikely = [decisions[0].clone(), decision(2, 0.6), decisions[2].clone()];
+        assert_eq!(c.in_front(&unlikely, &outlines, 0), None);
+        let no_votes = [
+            decisions[0].clone(),
+            decision(0, 0.95),
+            decisions[2].clone(),
+        ];
+        assert_eq!(c.in_front(&no_votes, &outlines, 0), None);
+        let off = Classifier::new(ClassifierParams {
+            front_ratio: 0.0,
+            ..ClassifierParams::default()
+        })
+        .expect("loads");
+        assert_eq!(off.in_front(&decisions, &outlines, 0), None);
     }
 
     #[test]
