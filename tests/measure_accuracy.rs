@@ -75,6 +75,11 @@ fn the_rig_measures_cattle_and_sheep_within_budget() {
 
 /// 12 cattle and 6 sheep of seed 20261215 in a crush, through the chain in `mode`.
 fn in_a_crush(mode: Mode) -> Vec<Outcome> {
+    in_a_crush_of(mode, Trunk::Ellipsoids)
+}
+
+/// [`in_a_crush`] with the trunk family `trunk`.
+fn in_a_crush_of(mode: Mode, trunk: Trunk) -> Vec<Outcome> {
     let params = MeasureParams::default();
     let setup = accuracy::RangeSetup {
         crush: true,
@@ -83,11 +88,25 @@ fn in_a_crush(mode: Mode) -> Vec<Outcome> {
     let mut outcomes = Vec::new();
     for (species, n) in [(Species::Cattle, 12), (Species::Sheep, 6)] {
         for i in 0..n {
-            let case = accuracy::case(species, 20_261_215, i);
+            let case = accuracy::case_of(species, trunk, 20_261_215, i);
             outcomes.push(accuracy::run_with(&case, mode, &params, &setup).expect("runs"));
         }
     }
     outcomes
+}
+
+/// A side frame of a loft animal in a crush: the rails cut it into strips none of
+/// which alone looks like an animal to the classifier; judged with their pieces
+/// (`Classifier::classify_with_pieces`) they do. Seed 20261215: missed in 5 of 18
+/// frames, in 9 without the second round.
+#[test]
+fn in_a_crush_the_classifier_judges_the_strips_with_their_pieces() {
+    let outcomes = in_a_crush_of(Mode::Frame, Trunk::Loft);
+    let missed = outcomes
+        .iter()
+        .filter(|o| o.measured.as_ref().is_err_and(|e| e == accuracy::MISSED))
+        .count();
+    assert!(missed <= 5, "the classifier missed {missed} of 18 animals");
 }
 
 /// The loft trunk family (superellipse sections along a curved dorsal line), built apart

@@ -76,7 +76,7 @@ impl Processor for VfhClassifier {
     fn process(&mut self, cloud: Cloud, out: &mut Outbox) -> Result<(), String> {
         let decisions = self
             .classifier
-            .classify(&cloud, self.classifier.viewpoint())
+            .classify_with_pieces(&cloud, self.classifier.viewpoint(), &self.pieces)
             .map_err(|e| e.to_string())?;
         let header = Header {
             stamp: Time::from_ns(cloud.stamp_ns),

@@ -571,6 +571,8 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
     let mut times = Vec::new();
     let mut failures = Vec::new();
     let mesh = mesh_of(&a)?;
+    // As the node joins them (its `pieces.*` defaults).
+    let pieces = livestock_perception::segment::pieces::PieceParams::default();
     let mesh_scenes: u64 = a.number("--mesh-scenes", scenes)?;
     // Frames whose animal is hardly visible: not segmented as a cluster of its own, or
     // its cluster under HARDLY_VISIBLE points. Counted in every rate, and also shown
@@ -589,7 +591,8 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                 let d = draw_spec(&spec, seed, mesh.as_ref());
                 let Ok(frame) = simulate(&d) else { continue };
                 let t0 = Instant::now();
-                let decisions = c.classify(&frame.clusters, frame.viewpoint)?;
+                let decisions =
+                    c.classify_with_pieces(&frame.clusters, frame.viewpoint, &pieces)?;
                 times.push(t0.elapsed().as_secs_f64() * 1e3);
                 frames += 1;
                 let mut ok = true;
@@ -654,7 +657,7 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                 } else {
                     let rest = frame.clusters.select(&keep);
                     match c
-                        .classify(&rest, frame.viewpoint)?
+                        .classify_with_pieces(&rest, frame.viewpoint, &pieces)?
                         .iter()
                         .find(|d| d.accepted)
                     {
@@ -717,7 +720,11 @@ fn confusion_cmd(args: &[String]) -> Result<()> {
                                 dec.low_fill,
                                 dec.animal_probability,
                                 dec.range_m,
-                                if dec.accepted { " ACCEPTED" } else { "" }
+                                match (dec.accepted, dec.with_pieces) {
+                                    (true, true) => " ACCEPTED with its pieces",
+                                    (true, false) => " ACCEPTED",
+                                    _ => "",
+                                }
                             ))
                             .collect::<Vec<_>>()
                             .join(" ")

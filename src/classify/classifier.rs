@@ -414,6 +414,9 @@ pub struct Decision {
     pub animal_probability: f64,
     /// True for the one accepted cluster of the frame.
     pub accepted: bool,
+    /// True when it was judged with its pieces joined ([`Classifier::classify_with_pieces`]):
+    /// no cluster alone was accepted, and this one with its pieces was.
+    pub with_pieces: bool,
 }
 
 /// A loaded classifier.
@@ -584,6 +587,7 @@ impl Classifier {
             behind: false,
             animal_probability: f64::NAN,
             accepted: false,
+            with_pieces: false,
         };
         (near, decision)
     }
@@ -642,6 +646,7 @@ impl Classifier {
                 behind: false,
                 animal_probability: f64::NAN,
                 accepted: false,
+                with_pieces: false,
             });
             d.label = label;
             d.standing = f64::from(shape.bottom_m) < self.params.standing_m;
@@ -760,6 +765,50 @@ impl Classifier {
 }
 
 impl Classifier {
+    /// [`Classifier::classify`], and when it accepts no cluster, every cluster that has
+    /// pieces to join ([`crate::segment::pieces`]: the strips a crush's rails cut an
+    /// animal into, a leg clutter split off) judged again with them, all such objects
+    /// decided as one frame: the one accepted is accepted under its own cluster's label
+    /// (`with_pieces`), which the pieces join again downstream. `pieces.join_m` 0: no
+    /// second round.
+    pub fn classify_with_pieces(
+        &self,
+        clusters: &Cloud,
+        viewpoint: [f32; 3],
+        pieces: &crate::segment::pieces::PieceParams,
+    ) -> Result<Vec<Decision>, ClassifyError> {
+        let mut decisions = self.classify(clusters, viewpoint)?;
+        if pieces.join_m <= 0.0 || decisions.iter().any(|d| d.accepted) {
+            return Ok(decisions);
+        }
+        let (mut points, mut labels) = (Vec::new(), Vec::new());
+        for d in &decisions {
+            let joined = crate::segment::pieces::labelled_with_pieces(clusters, d.label, pieces)
+                .map_err(|_| ClassifyError::NoLabel)?;
+            if joined.len() > d.points {
+                points.extend(joined.iter().map(|&i| clusters.points()[i]));
+                labels.resize(points.len(), d.label);
+            }
+        }
+        if points.is_empty() {
+            return Ok(decisions);
+        }
+        let objects = Cloud::new(points)
+            .with_field(crate::cloud::Field::from_u32("label", &labels))
+            .map_err(|_| ClassifyError::NoLabel)?;
+        let judged = self.classify(&objects, viewpoint)?;
+        if let Some(j) = judged.into_iter().find(|j| j.accepted) {
+            if let Some(d) = decisions.iter_mut().find(|d| d.label == j.label) {
+                *d = Decision {
+                    points: d.points,
+                    with_pieces: true,
+                    ..j
+                };
+            }
+        }
+        Ok(decisions)
+    }
+
     /// The nearest cluster in front of `chosen` (bearings overlapping, its nearest point
     /// more than `behind_m` nearer) with an animal entry among its neighbours that the
     /// model gives at least `model_min` and at least `front_ratio` of the choice's
@@ -1299,6 +1348,7 @@ mod tests {
             behind: false,
             animal_probability: p,
             accepted: false,
+            with_pieces: false,
         };
         let seen = |bearing: [f32; 2], near_m| {
             Some(Silhouette {

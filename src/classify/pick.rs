@@ -107,8 +107,9 @@ pub fn pick_animal(
     let (label, decision) = match pick {
         Pick::Largest => (Some(0), None),
         Pick::Classifier => {
+            let pieces = crate::segment::pieces::PieceParams::default();
             let accepted = classifier
-                .classify(clusters, viewpoint)?
+                .classify_with_pieces(clusters, viewpoint, &pieces)?
                 .into_iter()
                 .find(|d| d.accepted);
             (accepted.as_ref().map(|d| d.label), accepted)
