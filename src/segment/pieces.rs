@@ -86,7 +86,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
     let d = PieceParams::default();
     let dbl = |name: &str, v: f64, doc: &str| ParamSpec::new(name, ParamValue::Double(v), doc);
     let specs = vec![
-        dbl("pieces.join_m", d.join_m, "other clusters coming within this distance (m) of the accepted one, and inside its footprint, are its pieces and join it (the strips a crush's rails leave); 0: off"),
+        dbl("pieces.join_m", d.join_m, "other clusters coming within this distance (m) of the accepted one, and inside its footprint, are its pieces and join it (the strips a crush's rails leave); when no cluster alone is accepted, each is judged again with its pieces; 0: off"),
         dbl("pieces.margin_m", d.margin_m, "the accepted cluster's footprint box (its ground projection along its principal axes) grown by this (m) on every side"),
         dbl("pieces.share", d.share, "least share of a piece's points inside the footprint across its long axis, [0, 1]"),
         dbl("pieces.along_share", d.along_share, "least share of a piece's points inside the footprint along its long axis, [0, 1]"),
