@@ -279,6 +279,29 @@ fn right_or_nan(o: &Outcome, name: &str, truth: f64, got: f64, max_error: f64) {
     }
 }
 
+/// Side frames of 20 cattle and 10 sheep (seed 20261215, ellipsoids): body length within
+/// the frame's goal (1.5 %). 1.22 % with the ends whose quadric rises past the seen
+/// points read 1.5 point spacings out (`END_SILHOUETTE_SHORTFALL`), 1.49 % at half a
+/// spacing, the heights' shortfall.
+#[test]
+fn side_frames_read_body_length_within_the_frame_goal() {
+    let outcomes = run(Mode::Frame, 20, 10, 20_261_215);
+    let length = stats(&outcomes)
+        .into_iter()
+        .find(|d| d.name == "body_length")
+        .expect("body length");
+    assert!(
+        length.missing <= 8,
+        "body length not measured on {}",
+        length.missing
+    );
+    assert!(
+        length.mean_abs() <= 0.0135,
+        "body length mean relative error {:.3}%",
+        100.0 * length.mean_abs()
+    );
+}
+
 /// One side frame of the animals whose point of shoulder was once found on the neck
 /// (seed 9001: cattle 4 and 13, sheep 9; with the loft trunk sheep 15): the neck met
 /// the chest's front through a gap in one band first, which raised the chest's front

@@ -33,7 +33,8 @@
 //!    end seen from one side of the back's crest line (where the camera saw over the
 //!    back, [`super::profile::crest_line`]) has its vertex on the crest's plane
 //!    ([`super::profile::symmetric_cap_vertex`]); one whose quadric still rises across
-//!    the seen points' edge is read half a point spacing further out, as a silhouette.
+//!    the seen points' edge is read 1.5 point spacings further out
+//!    (`END_SILHOUETTE_SHORTFALL`), as a silhouette.
 //!    Body length is their distance.
 
 use super::axis::{principal, Principal};
@@ -65,6 +66,17 @@ const CAP: f64 = 0.05;
 /// row of points lies on average, point spacings: the rows fall anywhere from on it to
 /// one spacing below it.
 const SILHOUETTE_SHORTFALL: f64 = 0.5;
+
+/// How far inside the end's apex the vertex of a quadric that still rises past the
+/// points' lateral edge lies ([`TopFit::RisesBeyond`]: an end seen from one side, below
+/// the crest, whose points stop at its silhouette), point spacings. Measured on side
+/// frames (`ACCURACY_LANDMARKS=1 accuracy --mode frame --seed 9001 --verbose`, 30 cattle):
+/// such ends fell 24-28 mm (about 1.2 spacings of 22 mm) short of the truth with half a
+/// spacing added, where an end whose vertex lay among its points (`Vertex`) came out
+/// 10-13 mm long. More than a top's shortfall ([`SILHOUETTE_SHORTFALL`]): the rows stop
+/// short of the silhouette, and the silhouette short of the apex, which lies on the
+/// unseen midline.
+const END_SILHOUETTE_SHORTFALL: f64 = 1.5;
 
 /// Half length along the axis of the patch a top is fitted in, leg bases.
 const PATCH: f64 = 0.1;
@@ -836,13 +848,12 @@ pub fn measure_points(
             }
         });
         // Otherwise the free quadric; a vertex beyond the points' lateral edge, not
-        // reached, is the silhouette, short of it by half a spacing on average (as a
-        // top seen from one side is).
+        // reached, is the silhouette, the apex further out (`END_SILHOUETTE_SHORTFALL`).
         let ([z, t, out], n) = symmetric
             .or_else(|| {
                 cap_top_beyond(&pts, outline_cap, END_REACH).map(|([z, t, out], n, kind)| {
                     let short = if kind == TopFit::RisesBeyond {
-                        SILHOUETTE_SHORTFALL * spacing
+                        END_SILHOUETTE_SHORTFALL * spacing
                     } else {
                         0.0
                     };
