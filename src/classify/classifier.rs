@@ -72,7 +72,7 @@ pub const DEFAULT_MODEL: &str = include_str!("../../models/vfh_model.txt");
 /// | `model_min` | 0.3 | the model's likeliest cluster, at least this likely an animal, ... |
 /// | `model_ratio` | 0.5 | ... is accepted instead of the neighbours' choice when that one is less than this share as likely (or there is none) |
 /// | `model_reject` | 0 (off) | the neighbours' choice is rejected when the model gives it less than this (and no cluster reaches `model_min`) |
-/// | `front_ratio` | 0.8 | the choice gives way to a cluster in front of it (bearings overlapping, its nearest point more than `behind_m` nearer) with an animal entry among its `k` neighbours that the model gives at least `model_min` and at least this share of the choice's probability: the animal in front is the one to measure, the one it partly hides a second animal; 0: off |
+/// | `front_ratio` | 0.8 | the choice gives way to a cluster in front of it (bearings overlapping, its nearest point more than `behind_m` nearer) with an animal entry among its `k` neighbours that the model gives at least `model_min` and at least this share of the choice's probability: the animal in front is the one to measure, the one it partly hides a second animal; 0 (or `behind_m` 0): off |
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClassifierParams {
     /// Path of a library file; empty: [`DEFAULT_LIBRARY`].
@@ -304,7 +304,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::new("model_min", ParamValue::Double(d.model_min), "the model's likeliest cluster, at least this likely an animal, is accepted instead of the votes' choice when that one is less than model_ratio as likely (or there is none)"),
         ParamSpec::new("model_ratio", ParamValue::Double(d.model_ratio), "see model_min"),
         ParamSpec::new("model_reject", ParamValue::Double(d.model_reject), "the votes' choice is rejected when the model gives it less than this probability of being an animal (and no cluster reaches model_min); 0: never"),
-        ParamSpec::new("front_ratio", ParamValue::Double(d.front_ratio), "the choice gives way to a cluster in front of it (bearings overlapping, more than behind_m nearer) with an animal entry among its k neighbours that the model gives at least model_min and at least this share of the choice's probability (the animal in front; the one it hides is a second animal); 0: off"),
+        ParamSpec::new("front_ratio", ParamValue::Double(d.front_ratio), "the choice gives way to a cluster in front of it (bearings overlapping, more than behind_m nearer) with an animal entry among its k neighbours that the model gives at least model_min and at least this share of the choice's probability (the animal in front; the one it hides is a second animal); 0 (or behind_m 0): off"),
     ];
     with_ranges(specs, &RANGES)
 }
