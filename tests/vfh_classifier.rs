@@ -120,6 +120,11 @@ fn the_animal_with_its_pieces(f: &SimFrame, out: &Cloud, label: u32) {
         own, f.truth[label as usize].len,
         "every point of the animal's cluster"
     );
+    only_the_animal(&counts);
+}
+
+/// `counts` (class, points) holds the animal and pieces of it, nothing else.
+fn only_the_animal(counts: &[(&str, usize)]) {
     assert!(
         counts
             .iter()
@@ -207,12 +212,7 @@ fn offline_the_animal_comes_with_the_strip_a_rail_cut_off() {
         (f.truth[animal].len - strip, strip),
         "the band and the strip"
     );
-    assert!(
-        counts
-            .iter()
-            .all(|c| c.0 == "animal" || c.0 == "animal_part"),
-        "{counts:?}"
-    );
+    only_the_animal(&counts);
     let (alone, _) = classify_offline_with(
         dir.path(),
         &cut,

@@ -781,13 +781,29 @@ impl Classifier {
         if pieces.join_m <= 0.0 || decisions.iter().any(|d| d.accepted) {
             return Ok(decisions);
         }
+        // The clusters' points, grouped once (by label, ascending).
+        let all_labels = clusters
+            .field("label")
+            .ok_or(ClassifyError::NoLabel)?
+            .to_u32_vec();
+        let mut groups: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+        for (i, p) in clusters.points().iter().enumerate() {
+            if p.iter().all(|c| c.is_finite()) {
+                groups.entry(all_labels[i]).or_default().push(i);
+            }
+        }
         let (mut points, mut labels) = (Vec::new(), Vec::new());
-        for d in &decisions {
-            let joined = crate::segment::pieces::labelled_with_pieces(clusters, d.label, pieces)
-                .map_err(|_| ClassifyError::NoLabel)?;
-            if joined.len() > d.points {
+        for (&label, object) in &groups {
+            let others: Vec<Vec<usize>> = groups
+                .iter()
+                .filter(|(l, _)| **l != label)
+                .map(|(_, g)| g.clone())
+                .collect();
+            let (joined, n) =
+                crate::segment::pieces::join_pieces(clusters.points(), object, &others, pieces);
+            if n > 0 {
                 points.extend(joined.iter().map(|&i| clusters.points()[i]));
-                labels.resize(points.len(), d.label);
+                labels.resize(points.len(), label);
             }
         }
         if points.is_empty() {
