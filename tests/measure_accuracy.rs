@@ -197,9 +197,10 @@ fn the_rig_measures_the_loft_trunk_family_within_budget() {
             ("withers_height", 0.006, 0),
             ("hip_height", 0.008, 0),
             ("back_height", 0.006, 0),
-            // Three of the four sheep: their squarer underside is not bridged by the
-            // floor's ellipse (it would reach too far below the seen points), NaN.
-            ("chest_depth", 0.01, 3),
+            // 0.83 %, one sheep NaN. The sheep's squarer underside is bridged by a
+            // superellipse (`underside_floor`); by the ellipse alone three of the four
+            // were NaN (its bottom too far below the seen points) and one 3.9 % deep.
+            ("chest_depth", 0.01, 1),
             ("chest_width", 0.015, 1),
             // 0.58 %; 0.86 % with the hips' patch left about the raw top (the rump
             // section cut where a flat rump's highest point happened to lie).

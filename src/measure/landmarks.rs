@@ -16,7 +16,8 @@
 //! 6. the girth section just behind the front legs (half a leg thickness behind their
 //!    rear edge): chest floor (the vertex of the parabola through the lowest points;
 //!    for the reported depth, when the section was seen from both sides, the bottom of
-//!    the ellipse through its lower half, [`super::section::ellipse_floor`]), chest
+//!    the ellipse through its lower half, or of a superellipse where the section is
+//!    squarer, [`super::section::underside_floor`]), chest
 //!    depth (withers minus floor),
 //!    chest width (lateral extent, when both sides were seen), heart girth (convex hull
 //!    perimeter; one side seen: completed by mirroring across the dorsal midline, see
@@ -44,7 +45,7 @@ use super::profile::{
     leg_columns, symmetric_cap_vertex, Column, Sz, TopFit,
 };
 use super::section::{
-    convex_hull, coverage, ellipse_floor, mirror_completed, smooth_perimeter, untapered,
+    convex_hull, coverage, mirror_completed, smooth_perimeter, underside_floor, untapered,
     without_strays,
 };
 use super::shadow;
@@ -624,7 +625,8 @@ pub fn measure_points(
         );
     }
     // The chest floor of the reported depth: seen from both sides (the rig's side views
-    // graze the underside), the bottom of the ellipse through the section's lower half.
+    // graze the underside), the bottom of the ellipse through the section's lower half
+    // (or of a superellipse, where the section is squarer).
     let mut depth_floor = None;
     if chest.len() >= MIN_SECTION_POINTS {
         let flipped: Vec<[f64; 2]> = chest.iter().map(|p| [p[0], -p[1]]).collect();
@@ -636,7 +638,7 @@ pub fn measure_points(
         }
         let cover = coverage(&chest);
         if floor_seen && cover >= params.both_sides_coverage {
-            depth_floor = ellipse_floor(&chest);
+            depth_floor = underside_floor(&chest);
             if let Some([t, z]) = depth_floor {
                 chest_floor = Some([girth_s, t, z]);
             }

@@ -209,26 +209,80 @@ pub fn mirror_completed(points: &[[f64; 2]], floor_t: Option<f64>) -> Option<(Ve
 }
 
 /// Fraction of a section's seen height, from its lowest point up, whose points
-/// [`ellipse_floor`] fits.
+/// [`underside_floor`]'s ellipse fits.
 pub const FLOOR_FIT_HEIGHT: f64 = 0.5;
 
-/// Furthest [`ellipse_floor`] may place the floor below the section's lowest seen
+/// Fraction of a section's seen height, from its lowest point up, that
+/// [`underside_floor`] compares the ellipse and the superellipse on: deeper than the
+/// ellipse's own fit, so that the walls above the bottom corners say how square the
+/// section is.
+pub const SQUARENESS_FIT_HEIGHT: f64 = 0.65;
+
+/// Least departure of the fitted superellipse's exponent from the ellipse's 2 for
+/// [`underside_floor`] to take its bottom (the exponent fitted to a seen elliptic
+/// section scatters by about 0.1).
+pub const SQUARENESS_MIN: f64 = 0.3;
+
+/// How much lower the superellipse's Bayesian information criterion must be than the
+/// ellipse's for [`underside_floor`] to take it: 2, "positive evidence" on Kass and
+/// Raftery's scale (1995). With the 25-70 points of a rig's section, a smaller margin
+/// let a calf's elliptic chest (seed 5) pass for a squarer one, its floor 11 mm high.
+pub const SQUARENESS_EVIDENCE: f64 = 2.0;
+
+/// Bounds of the superellipse exponent [`underside_floor`] fits (2: an ellipse;
+/// larger: squarer; smaller: a keel).
+pub const SQUARENESS_RANGE: [f64; 2] = [1.5, 5.0];
+
+/// Furthest [`underside_floor`] may place the floor below the section's lowest seen
 /// points, fraction of the seen height: a wider unseen gap is not bridged.
 pub const FLOOR_REACH: f64 = 0.12;
 
 /// The lowest point `(t, z)` of a section whose underside was not seen between two side
 /// views: the bottom of the ellipse (axes along `t` and `z`) fitted to the lower
-/// [`FLOOR_FIT_HEIGHT`] of the section. `None` unless the fit is an ellipse whose
-/// bottom has seen points on both of its sides and lies at most [`FLOOR_REACH`] below
-/// the lowest of them (and not above them, but for 2 % of the seen height of noise).
+/// [`FLOOR_FIT_HEIGHT`] of the section, or of a superellipse where the section is
+/// squarer (or more keeled) than that. `None` unless the bottom has seen points on both
+/// of its sides and lies at most [`FLOOR_REACH`] below the lowest of them (and not
+/// above them, but for 2 % of the seen height of noise).
 ///
 /// The views of a rig graze the underside of the chest, and its lowest points stop a
 /// few centimetres above the floor. A parabola fitted to the points about the bottom
 /// places its vertex too low there (the section steepens away from its bottom, the
 /// parabola does not); an ellipse follows the section's curvature from the bottom up
-/// to its widest point. The fit is algebraic, `t^2 + A t + B z^2 + C z + D = 0` by
+/// to its widest point. Its fit is algebraic, `t^2 + A t + B z^2 + C z + D = 0` by
 /// least squares, trimmed twice at three robust deviations (1.4826 MAD).
-pub fn ellipse_floor(points: &[[f64; 2]]) -> Option<[f64; 2]> {
+///
+/// A squarer section (a woolly sheep's, whose flat underside turns sharply into its
+/// walls) holds its width lower down than an ellipse, and the ellipse through its walls
+/// and bottom corners bottoms out below it. So the lower [`SQUARENESS_FIT_HEIGHT`] of
+/// the section is also fitted by `|t - t0|^n / a^n + |z - z0|^n / b^n = 1`
+/// ([`fit_superellipse`]) twice, with `n = 2` and with `n` free within
+/// [`SQUARENESS_RANGE`]; the free exponent's bottom is taken when it fits better by the
+/// Bayesian information criterion (its extra parameter costs `ln m` for `m` points) by
+/// [`SQUARENESS_EVIDENCE`] and departs from 2 by at least [`SQUARENESS_MIN`]. On the
+/// loft trunk's sheep (exponent 2.5 below) the ellipse put the chest floor 15 mm low
+/// (4 % of the depth) and often beyond [`FLOOR_REACH`]; the ellipse trunk, whose
+/// sections are ellipses, keeps its ellipse.
+pub fn underside_floor(points: &[[f64; 2]]) -> Option<[f64; 2]> {
+    let (ellipse, lower, height) = ellipse_bottom(points)?;
+    let floor = squarer_bottom(points, &ellipse)
+        .map_or(ellipse.floor, |s| [s.centre[0], s.centre[1] - s.half[1]]);
+    let seen_left = lower.iter().any(|p| p[0] < floor[0]);
+    let seen_right = lower.iter().any(|p| p[0] > floor[0]);
+    let lowest = kth_smallest(lower.iter().map(|p| p[1]), 2);
+    let bridged = floor[1] <= lowest + 0.02 * height && floor[1] >= lowest - FLOOR_REACH * height;
+    (seen_left && seen_right && bridged && floor.iter().all(|v| v.is_finite())).then_some(floor)
+}
+
+/// The algebraic ellipse of [`underside_floor`]: its bottom, centre and half axes.
+struct EllipseFit {
+    floor: [f64; 2],
+    centre: [f64; 2],
+    half: [f64; 2],
+}
+
+/// The ellipse fitted to the lower [`FLOOR_FIT_HEIGHT`] of a section, with those points
+/// and the section's seen height.
+fn ellipse_bottom(points: &[[f64; 2]]) -> Option<(EllipseFit, Vec<[f64; 2]>, f64)> {
     use nalgebra::{Matrix4, Vector4};
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for p in points {
@@ -300,12 +354,200 @@ pub fn ellipse_floor(points: &[[f64; 2]]) -> Option<[f64; 2]> {
     if r.is_nan() || r <= 0.0 {
         return None;
     }
-    let floor = [c[0] + scale * u0, c[1] + scale * (w0 - (r / b).sqrt())];
-    let seen_left = lower.iter().any(|p| p[0] < floor[0]);
-    let seen_right = lower.iter().any(|p| p[0] > floor[0]);
-    let lowest = crate::measure::profile::kth_smallest(lower.iter().map(|p| p[1]), 2);
-    let bridged = floor[1] <= lowest + 0.02 * height && floor[1] >= lowest - FLOOR_REACH * height;
-    (seen_left && seen_right && bridged && floor.iter().all(|v| v.is_finite())).then_some(floor)
+    let half = [scale * r.sqrt(), scale * (r / b).sqrt()];
+    let centre = [c[0] + scale * u0, c[1] + scale * w0];
+    let floor = [centre[0], centre[1] - half[1]];
+    Some((
+        EllipseFit {
+            floor,
+            centre,
+            half,
+        },
+        lower,
+        height,
+    ))
+}
+
+/// A superellipse `|t - t0|^n / a^n + |z - z0|^n / b^n = 1`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Superellipse {
+    /// `(t0, z0)`.
+    pub centre: [f64; 2],
+    /// `(a, b)`.
+    pub half: [f64; 2],
+    /// The exponent `n`.
+    pub n: f64,
+}
+
+impl Superellipse {
+    /// The first-order (Sampson) distance of `p` from the curve: the implicit
+    /// function's value over the length of its gradient.
+    pub fn distance(&self, p: &[f64; 2]) -> f64 {
+        let u = (p[0] - self.centre[0]).abs() / self.half[0];
+        let w = (p[1] - self.centre[1]).abs() / self.half[1];
+        let (u, w) = (u.max(1e-9), w.max(1e-9));
+        let (pu, pw) = (u.powf(self.n - 1.0), w.powf(self.n - 1.0));
+        let f = pu * u + pw * w - 1.0;
+        f / (self.n * (pu / self.half[0]).hypot(pw / self.half[1]))
+    }
+
+    fn params(&self) -> [f64; 5] {
+        [
+            self.centre[0],
+            self.centre[1],
+            self.half[0],
+            self.half[1],
+            self.n,
+        ]
+    }
+
+    fn from_params(p: &[f64; 5]) -> Superellipse {
+        Superellipse {
+            centre: [p[0], p[1]],
+            half: [p[2], p[3]],
+            n: p[4],
+        }
+    }
+}
+
+/// The superellipse through `points` nearest `start`: Levenberg-Marquardt on the
+/// [`Superellipse::distance`]s (numerical derivatives), the exponent held at `start.n`
+/// unless `free_n`, then kept within [`SQUARENESS_RANGE`]; trimmed twice at three
+/// robust deviations (1.4826 MAD), like the ellipse. `None` with fewer than eight
+/// points (or kept points).
+pub fn fit_superellipse(
+    points: &[[f64; 2]],
+    start: Superellipse,
+    free_n: bool,
+) -> Option<Superellipse> {
+    use nalgebra::{SMatrix, SVector};
+    if points.len() < 8 {
+        return None;
+    }
+    let k = if free_n { 5 } else { 4 };
+    let scale = start.half[0].max(start.half[1]);
+    let cost = |s: &Superellipse, keep: &[bool]| -> f64 {
+        points
+            .iter()
+            .zip(keep)
+            .filter(|(_, k)| **k)
+            .map(|(p, _)| s.distance(p).powi(2))
+            .sum()
+    };
+    let bounded = |p: &mut [f64; 5]| {
+        p[2] = p[2].max(1e-3 * scale);
+        p[3] = p[3].max(1e-3 * scale);
+        p[4] = p[4].clamp(SQUARENESS_RANGE[0], SQUARENESS_RANGE[1]);
+    };
+    let mut keep = vec![true; points.len()];
+    let mut fit = start;
+    for round in 0..3 {
+        if round > 0 {
+            let res: Vec<f64> = points.iter().map(|p| fit.distance(p).abs()).collect();
+            let limit = 3.0 * 1.4826 * median(&res).max(1e-9);
+            keep = res.iter().map(|r| *r <= limit).collect();
+            if keep.iter().filter(|k| **k).count() < 8 {
+                return None;
+            }
+        }
+        let mut lambda = 1e-3;
+        let mut now = cost(&fit, &keep);
+        for _ in 0..30 {
+            let p0 = fit.params();
+            let mut jtj = SMatrix::<f64, 5, 5>::zeros();
+            let mut jtr = SVector::<f64, 5>::zeros();
+            for (p, _) in points.iter().zip(&keep).filter(|(_, k)| **k) {
+                let r = fit.distance(p);
+                let mut g = SVector::<f64, 5>::zeros();
+                for (j, gj) in g.iter_mut().enumerate().take(k) {
+                    let h = if j == 4 { 1e-6 } else { 1e-6 * scale };
+                    let mut q = p0;
+                    q[j] += h;
+                    *gj = (Superellipse::from_params(&q).distance(p) - r) / h;
+                }
+                jtj += g * g.transpose();
+                jtr += g * r;
+            }
+            // A held exponent: its row and column stay zero, its step zero.
+            for j in k..5 {
+                jtj[(j, j)] = 1.0;
+            }
+            let mut improved = false;
+            while lambda < 1e6 {
+                let mut a = jtj;
+                for j in 0..k {
+                    a[(j, j)] += lambda * jtj[(j, j)].max(1e-12);
+                }
+                let Some(step) = a.cholesky().map(|c| c.solve(&jtr)) else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let mut q = p0;
+                for j in 0..k {
+                    q[j] -= step[j];
+                }
+                bounded(&mut q);
+                let trial = Superellipse::from_params(&q);
+                let c = cost(&trial, &keep);
+                if c.is_finite() && c < now {
+                    improved = now - c > 1e-6 * now;
+                    fit = trial;
+                    now = c;
+                    lambda = (lambda * 0.3).max(1e-9);
+                    break;
+                }
+                lambda *= 10.0;
+            }
+            if !improved {
+                break;
+            }
+        }
+    }
+    Some(fit)
+}
+
+/// The median of `v` (by nearest rank; NaN when empty).
+fn median(v: &[f64]) -> f64 {
+    let mut sorted = v.to_vec();
+    crate::measure::axis::quantile(&mut sorted, 0.5)
+}
+
+/// The superellipse of [`underside_floor`] where the section is squarer (or more
+/// keeled) than the ellipse: fitted to its lower [`SQUARENESS_FIT_HEIGHT`] from the
+/// ellipse, better than the ellipse through the same points by the Bayesian information
+/// criterion ([`SQUARENESS_EVIDENCE`]), its exponent at least [`SQUARENESS_MIN`] from 2.
+fn squarer_bottom(points: &[[f64; 2]], ellipse: &EllipseFit) -> Option<Superellipse> {
+    let z = || points.iter().map(|p| p[1]);
+    let (lowest, top) = (
+        z().fold(f64::INFINITY, f64::min),
+        z().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let lower: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|p| p[1] <= lowest + SQUARENESS_FIT_HEIGHT * (top - lowest))
+        .collect();
+    let start = Superellipse {
+        centre: ellipse.centre,
+        half: ellipse.half,
+        n: 2.0,
+    };
+    let round = fit_superellipse(&lower, start, false)?;
+    let square = fit_superellipse(&lower, round, true)?;
+    if (square.n - 2.0).abs() < SQUARENESS_MIN {
+        return None;
+    }
+    // Both fits' squared distances over the same points, each clipped at three robust
+    // deviations of the ellipse's: the exponent must pay for itself.
+    let d_round: Vec<f64> = lower.iter().map(|p| round.distance(p).abs()).collect();
+    let clip = 3.0 * 1.4826 * median(&d_round).max(1e-9);
+    let rss =
+        |d: &mut dyn Iterator<Item = f64>| -> f64 { d.map(|v| v.abs().min(clip).powi(2)).sum() };
+    let m = lower.len() as f64;
+    let rss_round = rss(&mut d_round.iter().copied());
+    let rss_square = rss(&mut lower.iter().map(|p| square.distance(p)));
+    let bic = |rss: f64, extra: f64| m * (rss / m).ln() + extra * m.ln();
+    (bic(rss_square, 1.0) + SQUARENESS_EVIDENCE < bic(rss_round, 0.0)).then_some(square)
 }
 
 /// Harmonics of the radial fit of [`smooth_perimeter`].
@@ -519,7 +761,7 @@ mod tests {
     }
 
     #[test]
-    fn ellipse_floor_bridges_an_unseen_underside() {
+    fn underside_floor_bridges_an_unseen_underside() {
         use std::f64::consts::PI;
         let (a, b) = (0.25, 0.35);
         // Seen all round but 25 degrees either side of the bottom, +-4 mm radial noise.
@@ -535,13 +777,66 @@ mod tests {
         let lowest = pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
         let want = 1.0 - b;
         assert!(lowest - want > 0.02, "the bottom is not seen");
-        let [t, z] = ellipse_floor(&pts).expect("bridged");
+        let [t, z] = underside_floor(&pts).expect("bridged");
         assert!((z - want).abs() < 0.003, "{z} vs {want}");
         assert!((t - 0.05).abs() < 0.01, "{t}");
         // One side only (t > 0.05): the bottom has no seen points on its other side.
         let half: Vec<[f64; 2]> = pts.iter().copied().filter(|p| p[0] > 0.06).collect();
-        assert!(ellipse_floor(&half).is_none());
-        assert!(ellipse_floor(&pts[..5]).is_none());
+        assert!(underside_floor(&half).is_none());
+        assert!(underside_floor(&pts[..5]).is_none());
+    }
+
+    #[test]
+    fn a_squarer_section_is_bridged_by_its_superellipse() {
+        use std::f64::consts::PI;
+        let (a, b, n) = (0.2, 0.3, 2.6);
+        let at = |th: f64| {
+            let (s, c) = th.sin_cos();
+            let p = |v: f64| v.signum() * v.abs().powf(2.0 / n);
+            [a * p(c), 1.0 + b * p(s)]
+        };
+        // Seen all round but 30 degrees either side of the bottom, +-3 mm of noise
+        // along the normal's rough direction.
+        let pts: Vec<[f64; 2]> = (0..900)
+            .map(|k| {
+                let th = -PI / 2.0
+                    + 30f64.to_radians()
+                    + (2.0 * PI - 60f64.to_radians()) * k as f64 / 899.0;
+                let e = 0.003 * (k as f64 * 7.31).sin();
+                let q = at(th);
+                let r = (q[0].hypot(q[1] - 1.0)).max(1e-9);
+                [q[0] * (1.0 + e / r), 1.0 + (q[1] - 1.0) * (1.0 + e / r)]
+            })
+            .collect();
+        let want = 1.0 - b;
+        let lowest = pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+        assert!(lowest - want > 0.01, "the bottom is not seen");
+        // The ellipse alone bottoms out well below the flat underside.
+        let (ellipse, _, _) = ellipse_bottom(&pts).expect("an ellipse");
+        assert!(ellipse.floor[1] < want - 0.008, "{:?}", ellipse.floor);
+        let [t, z] = underside_floor(&pts).expect("bridged");
+        assert!((z - want).abs() < 0.004, "{z} vs {want}");
+        assert!(t.abs() < 0.01, "{t}");
+        // The free exponent comes back.
+        let start = Superellipse {
+            centre: ellipse.centre,
+            half: ellipse.half,
+            n: 2.0,
+        };
+        let fit = fit_superellipse(&pts, start, true).expect("a fit");
+        assert!((fit.n - n).abs() < 0.15, "{fit:?}");
+        // An elliptic section keeps its ellipse: the exponent does not pay for itself.
+        let round: Vec<[f64; 2]> = (0..900)
+            .map(|k| {
+                let th = -PI / 2.0
+                    + 30f64.to_radians()
+                    + (2.0 * PI - 60f64.to_radians()) * k as f64 / 899.0;
+                let e = 0.003 * (k as f64 * 7.31).sin();
+                [(a + e) * th.cos(), 1.0 + (b + e) * th.sin()]
+            })
+            .collect();
+        let (ellipse, _, _) = ellipse_bottom(&round).expect("an ellipse");
+        assert!(squarer_bottom(&round, &ellipse).is_none());
     }
 
     #[test]
