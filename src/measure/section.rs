@@ -786,18 +786,17 @@ mod tests {
         assert!(underside_floor(&pts[..5]).is_none());
     }
 
-    #[test]
-    fn a_squarer_section_is_bridged_by_its_superellipse() {
+    /// A superellipse section of half axes `(0.2, 0.3)` about `(0, 1)`, seen all round
+    /// but 30 degrees either side of the bottom, with +-3 mm of radial noise.
+    fn superellipse_section(n: f64) -> Vec<[f64; 2]> {
         use std::f64::consts::PI;
-        let (a, b, n) = (0.2, 0.3, 2.6);
+        let (a, b) = (0.2, 0.3);
         let at = |th: f64| {
             let (s, c) = th.sin_cos();
             let p = |v: f64| v.signum() * v.abs().powf(2.0 / n);
             [a * p(c), 1.0 + b * p(s)]
         };
-        // Seen all round but 30 degrees either side of the bottom, +-3 mm of noise
-        // along the normal's rough direction.
-        let pts: Vec<[f64; 2]> = (0..900)
+        (0..900)
             .map(|k| {
                 let th = -PI / 2.0
                     + 30f64.to_radians()
@@ -807,7 +806,25 @@ mod tests {
                 let r = (q[0].hypot(q[1] - 1.0)).max(1e-9);
                 [q[0] * (1.0 + e / r), 1.0 + (q[1] - 1.0) * (1.0 + e / r)]
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn a_keeled_section_is_bridged_by_its_superellipse() {
+        let pts = superellipse_section(1.6);
+        let want = 0.7;
+        // The ellipse alone stops short of the keel; the superellipse reaches it.
+        let (ellipse, _, _) = ellipse_bottom(&pts).expect("an ellipse");
+        assert!(ellipse.floor[1] > want + 0.008, "{:?}", ellipse.floor);
+        let [_, z] = underside_floor(&pts).expect("bridged");
+        assert!((z - want).abs() < 0.004, "{z} vs {want}");
+    }
+
+    #[test]
+    fn a_squarer_section_is_bridged_by_its_superellipse() {
+        use std::f64::consts::PI;
+        let (a, b, n) = (0.2, 0.3, 2.6);
+        let pts = superellipse_section(n);
         let want = 1.0 - b;
         let lowest = pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
         assert!(lowest - want > 0.01, "the bottom is not seen");
