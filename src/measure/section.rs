@@ -539,15 +539,17 @@ fn squarer_bottom(points: &[[f64; 2]], ellipse: &EllipseFit) -> Option<Superelli
     }
     // Both fits' squared distances over the same points, each clipped at three robust
     // deviations of the ellipse's: the exponent must pay for itself.
-    let d_round: Vec<f64> = lower.iter().map(|p| round.distance(p).abs()).collect();
+    let distances =
+        |s: &Superellipse| -> Vec<f64> { lower.iter().map(|p| s.distance(p).abs()).collect() };
+    let (d_round, d_square) = (distances(&round), distances(&square));
     let clip = 3.0 * 1.4826 * median(&d_round).max(1e-9);
-    let rss =
-        |d: &mut dyn Iterator<Item = f64>| -> f64 { d.map(|v| v.abs().min(clip).powi(2)).sum() };
     let m = lower.len() as f64;
-    let rss_round = rss(&mut d_round.iter().copied());
-    let rss_square = rss(&mut lower.iter().map(|p| square.distance(p)));
-    let bic = |rss: f64, extra: f64| m * (rss / m).ln() + extra * m.ln();
-    (bic(rss_square, 1.0) + SQUARENESS_EVIDENCE < bic(rss_round, 0.0)).then_some(square)
+    // m ln(RSS / m) + (extra parameters) ln m, the ellipse's four left out of both.
+    let bic = |d: &[f64], extra: f64| {
+        let rss: f64 = d.iter().map(|v| v.min(clip).powi(2)).sum();
+        m * (rss / m).ln() + extra * m.ln()
+    };
+    (bic(&d_square, 1.0) + SQUARENESS_EVIDENCE < bic(&d_round, 0.0)).then_some(square)
 }
 
 /// Harmonics of the radial fit of [`smooth_perimeter`].
