@@ -381,6 +381,31 @@ fn one_side_sequence_widths_and_girth_are_right_or_nan() {
     never_silently_wrong(&outcomes);
 }
 
+/// Two grazing ewes walking past the camera (`accuracy --cattle 0 --sheep 15 --mode
+/// sequence`, seed 9001 ellipsoids sheep 14 and seed 31001 loft sheep 6, head pitched 50
+/// and 60 degrees): the walk's model holds the hind legs swung back past the rump, so
+/// the rump does not overhang them, and the few stray points in that window once had a
+/// negative width that outweighed the neck's overhang: the head end was taken for the
+/// tail and body length read 35 % and 31 % long.
+#[test]
+fn a_grazing_ewe_walking_keeps_her_head_end() {
+    let params = MeasureParams::default();
+    for (trunk, seed, index) in [(Trunk::Ellipsoids, 9001, 14), (Trunk::Loft, 31_001, 6)] {
+        let case = accuracy::case_of(Species::Sheep, trunk, seed, index);
+        let walk = accuracy::Walk::of(&case);
+        let s = accuracy::run_sequence(&case, &walk, &params, &Default::default())
+            .expect("the chain runs");
+        let m = s.outcome.measured.as_ref().expect("measured");
+        let truth = s.outcome.truth.body_length;
+        let error = (m.body_length_m - truth) / truth;
+        assert!(
+            error.abs() < 0.03,
+            "{trunk:?} seed {seed} sheep {index}: body length {:.3} m, truth {truth:.3} m",
+            m.body_length_m
+        );
+    }
+}
+
 /// Walks past the camera above one side (`accuracy --cattle 6 --sheep 3 --seed
 /// 20261224 --mode sequence`): the back is seen over its crest, and the ends, seen from
 /// one side, have their vertices read on the crest's plane

@@ -6,7 +6,8 @@
 //! 3. the two leg columns ([`super::profile::leg_columns`]); the **leg base** `D`, their
 //!    distance along the axis, scales every window below;
 //! 4. the head end: the end that overhangs its legs more, and is narrower in the top view
-//!    (the neck and head), weighed into `head_support`;
+//!    (the neck and head; weighed only where both ends overhang their legs), weighed
+//!    into `head_support`;
 //! 5. withers and hips: the 2nd highest point in windows about the front and hind legs
 //!    (a quadric's top over a patch; seen from one side below the crest, the silhouette,
 //!    raised by half a point spacing, the highest row's average shortfall);
@@ -221,6 +222,11 @@ impl Frame {
     }
 }
 
+/// An end's overhang is weighed by its width only with at least this many points in
+/// it: the width is a robust extent (2nd largest less 2nd smallest), which a handful of
+/// points makes meaningless (with two or three it is negative).
+const HEAD_WIDTH_MIN_POINTS: usize = 10;
+
 /// What the head-end decision saw.
 struct HeadEnd {
     /// +1: the head is towards +s of the principal frame; -1: towards -s.
@@ -236,30 +242,33 @@ fn head_end(body: &[Sz], lo: &Column, hi: &Column, height: f64) -> HeadEnd {
     let s_min = kth_smallest(body.iter().filter(above_legs).map(|p| p[0]), 2);
     let over_hi = (s_max - hi.s_max).max(0.0);
     let over_lo = (lo.s_min - s_min).max(0.0);
-    // Width (t extent) of the outer 60 % of each overhang.
-    let width = |from: f64, to: f64| -> f64 {
-        let (a, b) = (from.min(to), from.max(to));
-        let t = || {
-            body.iter()
-                .filter(above_legs)
-                .filter(move |p| p[0] >= a && p[0] <= b)
-                .map(|p| p[1])
-        };
-        let w = kth_largest(t(), 2) - kth_smallest(t(), 2);
-        if w.is_finite() {
-            w
-        } else {
-            0.0
+    // Width (t extent) of the outer 60 % of each overhang; none where an end does not
+    // overhang its legs (a leg swung back past the rump, a lowered head in the leg
+    // band) or the overhang holds too few points for a robust extent.
+    let width = |over: f64, from: f64, to: f64| -> Option<f64> {
+        if over <= 0.0 {
+            return None;
         }
+        let (a, b) = (from.min(to), from.max(to));
+        let t: Vec<f64> = body
+            .iter()
+            .filter(above_legs)
+            .filter(|p| p[0] >= a && p[0] <= b)
+            .map(|p| p[1])
+            .collect();
+        (t.len() >= HEAD_WIDTH_MIN_POINTS)
+            .then(|| kth_largest(t.iter().copied(), 2) - kth_smallest(t.iter().copied(), 2))
     };
-    let w_hi = width(hi.s_max + 0.4 * over_hi, s_max);
-    let w_lo = width(lo.s_min - 0.4 * over_lo, s_min);
+    let w_hi = width(over_hi, hi.s_max + 0.4 * over_hi, s_max);
+    let w_lo = width(over_lo, lo.s_min - 0.4 * over_lo, s_min);
     let mut score = 0.0;
     if over_hi + over_lo > 0.0 {
         score += (over_hi - over_lo) / (over_hi + over_lo);
     }
-    if w_hi + w_lo > 0.0 {
-        score += 0.5 * (w_lo - w_hi) / (w_hi + w_lo);
+    if let (Some(w_hi), Some(w_lo)) = (w_hi, w_lo) {
+        if w_hi + w_lo > 0.0 {
+            score += 0.5 * (w_lo - w_hi) / (w_hi + w_lo);
+        }
     }
     HeadEnd {
         sign: if score >= 0.0 { 1.0 } else { -1.0 },
@@ -1062,6 +1071,48 @@ mod tests {
             by_cmp.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
             by_key.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
         );
+    }
+
+    /// A walk's model holds the legs of every pose: its hind legs, swung back, reach
+    /// past the rump, which then does not overhang them, and the few points above the
+    /// leg band in that (inverted) window have a negative robust extent. The head end,
+    /// overhanging its legs by its neck and head, is still the head.
+    #[test]
+    fn head_end_where_the_hind_legs_reach_past_the_rump() {
+        let height = 0.76;
+        let mut body: Vec<Sz> = Vec::new();
+        // Trunk from s -0.35 to 0.58, 0.25 m wide, above the leg band.
+        for i in 0..=93 {
+            for j in 0..=10 {
+                for k in 0..4 {
+                    let s = -0.35 + 0.01 * i as f64;
+                    body.push([s, -0.125 + 0.025 * j as f64, 0.45 + 0.08 * k as f64]);
+                }
+            }
+        }
+        // Neck and head ahead of the front legs at -s, 6 cm wide.
+        for i in 1..=35 {
+            for j in 0..=3 {
+                body.push([-0.35 - 0.01 * i as f64, -0.03 + 0.02 * j as f64, 0.6]);
+            }
+        }
+        // Two stray points above the leg band just past the rump, in the window
+        // between the rump's end and the hind legs' reach.
+        body.push([0.60, 0.02, 0.4]);
+        body.push([0.61, -0.02, 0.4]);
+        let front = Column {
+            s_min: -0.2,
+            s_max: 0.09,
+            points: 350,
+        };
+        let hind = Column {
+            s_min: 0.25,
+            s_max: 0.62,
+            points: 294,
+        };
+        let head = head_end(&body, &front, &hind, height);
+        assert_eq!(head.sign, -1.0, "the head is towards -s");
+        assert!(head.support > 0.9, "{}", head.support);
     }
 
     #[test]
