@@ -383,14 +383,19 @@ fn one_side_sequence_widths_and_girth_are_right_or_nan() {
 
 /// Two grazing ewes walking past the camera (`accuracy --cattle 0 --sheep 15 --mode
 /// sequence`, seed 9001 ellipsoids sheep 14 and seed 31001 loft sheep 6, head pitched 50
-/// and 60 degrees): the walk's model holds the hind legs swung back past the rump, so
-/// the rump does not overhang them, and the few stray points in that window once had a
-/// negative width that outweighed the neck's overhang: the head end was taken for the
-/// tail and body length read 35 % and 31 % long.
+/// and 60 degrees) and a ram with the head barely lowered (seed 20261225 loft sheep 14,
+/// pitch 16): the walk's model holds the hind legs swung back past the rump, so the rump
+/// does not overhang them, and the few stray points in that window once had a negative
+/// width that outweighed the neck's overhang: the head end was taken for the tail and
+/// body length read 35 %, 31 % and 39 % long.
 #[test]
-fn a_grazing_ewe_walking_keeps_her_head_end() {
+fn a_sheep_walking_keeps_its_head_end() {
     let params = MeasureParams::default();
-    for (trunk, seed, index) in [(Trunk::Ellipsoids, 9001, 14), (Trunk::Loft, 31_001, 6)] {
+    for (trunk, seed, index) in [
+        (Trunk::Ellipsoids, 9001, 14),
+        (Trunk::Loft, 31_001, 6),
+        (Trunk::Loft, 20_261_225, 14),
+    ] {
         let case = accuracy::case_of(Species::Sheep, trunk, seed, index);
         let walk = accuracy::Walk::of(&case);
         let s = accuracy::run_sequence(&case, &walk, &params, &Default::default())
