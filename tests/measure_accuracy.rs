@@ -411,6 +411,29 @@ fn a_sheep_walking_keeps_its_head_end() {
     }
 }
 
+/// A lamb in the rig whose chest's front is hidden below its neck (`accuracy --cattle 0
+/// --sheep 28 --seed 20261225 --mode rig --trunk loft`, sheep 27): twelve points in
+/// three bands, whose fit put the point of shoulder 0.21 m beyond them and body length
+/// 9.7 % long. An end read that far past its seen points is not a measurement: body
+/// length is NaN, and the note says why; the rest is measured as before.
+#[test]
+fn an_end_read_far_beyond_its_points_is_not_measured() {
+    let params = MeasureParams::default();
+    let case = accuracy::case_of(Species::Sheep, Trunk::Loft, 20_261_225, 27);
+    let o = accuracy::run(&case, Mode::Rig, &params).expect("the chain runs");
+    let m = o.measured.as_ref().expect("measured");
+    assert!(m.body_length_m.is_nan(), "{}", m.body_length_m);
+    assert!(
+        m.notes
+            .iter()
+            .any(|n| n.contains("point of shoulder not measured")),
+        "{:?}",
+        m.notes
+    );
+    let error = (m.withers_height_m - o.truth.withers_height) / o.truth.withers_height;
+    assert!(error.abs() < 0.005, "withers {error}");
+}
+
 /// Walks past the camera above one side (`accuracy --cattle 6 --sheep 3 --seed
 /// 20261224 --mode sequence`): the back is seen over its crest, and the ends, seen from
 /// one side, have their vertices read on the crest's plane

@@ -119,6 +119,16 @@ const FRONT_FROM: f64 = 0.3;
 /// the narrower half of it, on the camera's side).
 const END_REACH: f64 = 2.0;
 
+/// An end's vertex read more than this many leg bases beyond the end's own seen points
+/// is an extrapolation, not a measurement: the landmark is not placed (body length NaN,
+/// noted). A lamb whose chest's front was hidden below its neck (12 points in three
+/// bands; `accuracy --cattle 0 --sheep 28 --seed 20261225 --mode rig --trunk loft`,
+/// sheep 27) had its point of shoulder read 0.55 leg bases (0.21 m) beyond them and its
+/// body length 9.7 % long; on seed 9001 (frame, rig and sequence, both trunks) no end
+/// reads further than 0.17, and no other end passes the limit in those modes on seeds
+/// 9001, 31001 and 20261225 or in the crush.
+const END_EXTRAPOLATION_MAX: f64 = 0.25;
+
 /// An end whose points lie less than this share on the far side of the back's crest
 /// line ([`super::profile::crest_line`]) was seen from one side: its vertex is read on
 /// the crest's plane ([`super::profile::symmetric_cap_vertex`]).
@@ -840,15 +850,16 @@ pub fn measure_points(
     );
     // The vertex of the end surface over runs (every other band: the bands overlap by
     // half), as `([distance outwards, t, z], points, at an end of the runs)`.
-    let end_vertex = |runs: &[(f64, Vec<Sz>)], forward: bool| -> Option<(Sz, usize, bool)> {
+    // Also how far beyond the end's seen points the vertex lies.
+    let end_vertex = |runs: &[(f64, Vec<Sz>)], forward: bool| -> Option<(Sz, usize, bool, f64)> {
         let pts: Vec<Sz> = runs
             .iter()
             .step_by(2)
             .flat_map(|(_, r)| r.iter().map(|p| [p[2], p[1], p[0]]))
             .collect();
+        let far = kth_largest(pts.iter().map(|p| p[2]), 2);
         // Seen from one side of the crest's plane: the vertex on it.
         let symmetric = crest.and_then(|c| {
-            let far = kth_largest(pts.iter().map(|p| p[2]), 2);
             let t_mid = c.t_at(if forward { far } else { -far });
             let below = pts.iter().filter(|p| p[1] < t_mid).count();
             let far_side = below.min(pts.len() - below) as f64 / pts.len().max(1) as f64;
@@ -878,7 +889,12 @@ pub fn measure_points(
             })?;
         let (lo, hi) = (runs.first()?.0, runs.last()?.0);
         let at_end = runs.len() > 1 && (z >= hi - band || z <= lo + band);
-        Some(([out, t, z], n, at_end))
+        Some(([out, t, z], n, at_end, out - far))
+    };
+    let unseen = |what: &str, beyond: f64| {
+        format!(
+            "{what} not measured: the end's fit reaches {beyond:.2} m beyond its seen points (more than {END_EXTRAPOLATION_MAX} leg bases): the end was not seen"
+        )
     };
     let mut shoulder = None;
     if withers_z.is_finite() && chest_depth.is_finite() {
@@ -938,14 +954,20 @@ pub fn measure_points(
             .filter(|(_, a)| !**a)
             .map(|(r, _)| r.clone())
             .collect();
-        if let Some((b, n, at_end)) = end_vertex(&chest_front, true) {
-            if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
-                notes.push(
-                    "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
-                );
-                confidence *= 0.85;
+        match end_vertex(&chest_front, true) {
+            Some((_, _, _, beyond)) if beyond > END_EXTRAPOLATION_MAX * base => {
+                notes.push(unseen("point of shoulder", beyond));
             }
-            shoulder = Some((b, n));
+            Some((b, n, at_end, _)) => {
+                if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
+                    notes.push(
+                        "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
+                    );
+                    confidence *= 0.85;
+                }
+                shoulder = Some((b, n));
+            }
+            None => {}
         }
     }
     let mut pin = None;
@@ -953,8 +975,12 @@ pub fn measure_points(
         // The pin bones: the rear-most point of the rear between the trunk's underside
         // and the hips.
         let runs = runs_of(hip_z - 0.9 * chest_depth, hip_z - 0.05 * chest_depth, false);
-        if let Some(([out, t, z], n, _)) = end_vertex(&runs, false) {
-            pin = Some(([-out, t, z], n));
+        match end_vertex(&runs, false) {
+            Some((_, _, _, beyond)) if beyond > END_EXTRAPOLATION_MAX * base => {
+                notes.push(unseen("pin bone", beyond));
+            }
+            Some(([out, t, z], n, _, _)) => pin = Some(([-out, t, z], n)),
+            None => {}
         }
     }
     let body_length = match (&shoulder, &pin) {
