@@ -36,7 +36,8 @@
 //!    back, [`super::profile::crest_line`]) has its vertex on the crest's plane
 //!    ([`super::profile::symmetric_cap_vertex`]); one whose quadric still rises across
 //!    the seen points' edge is read 1.5 point spacings further out
-//!    (`END_SILHOUETTE_SHORTFALL`), as a silhouette.
+//!    (`END_SILHOUETTE_SHORTFALL`), as a silhouette; one whose vertex lies more than
+//!    `END_EXTRAPOLATION_MAX` leg bases beyond its seen points is not placed.
 //!    Body length is their distance.
 
 use super::axis::{principal, Principal};
