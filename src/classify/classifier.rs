@@ -782,16 +782,8 @@ impl Classifier {
             return Ok(decisions);
         }
         // The clusters' points, grouped once (by label, ascending).
-        let all_labels = clusters
-            .field("label")
-            .ok_or(ClassifyError::NoLabel)?
-            .to_u32_vec();
-        let mut groups: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
-        for (i, p) in clusters.points().iter().enumerate() {
-            if p.iter().all(|c| c.is_finite()) {
-                groups.entry(all_labels[i]).or_default().push(i);
-            }
-        }
+        let groups =
+            crate::segment::pieces::label_groups(clusters).map_err(|_| ClassifyError::NoLabel)?;
         let (mut points, mut labels) = (Vec::new(), Vec::new());
         for (&label, object) in &groups {
             let others: Vec<Vec<usize>> = groups

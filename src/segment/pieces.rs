@@ -102,16 +102,10 @@ pub const RANGES: [(&str, ParamRange); 4] = [
     ("pieces.along_share", double_range(0.0, 1.0)),
 ];
 
-/// The points of cluster `label` of a labelled clusters cloud (a `uint32` field
-/// `label`, ground-aligned, as the segmenter publishes it) with its pieces among the
-/// other clusters ([`join_pieces`]; none when `params.join_m` is 0), as indices into
-/// the cloud: the cluster's first, then each piece's. Points with a coordinate that is
-/// not finite belong to no cluster. `Err` when the cloud has no label field.
-pub fn labelled_with_pieces(
-    cloud: &Cloud,
-    label: u32,
-    params: &PieceParams,
-) -> Result<Vec<usize>, String> {
+/// The point indices of each cluster of a labelled clusters cloud (a `uint32` field
+/// `label`), by label ascending; points with a coordinate that is not finite belong to
+/// no cluster. `Err` when the cloud has no label field.
+pub fn label_groups(cloud: &Cloud) -> Result<std::collections::BTreeMap<u32, Vec<usize>>, String> {
     let labels = cloud
         .field("label")
         .map(|f| f.to_u32_vec())
@@ -122,6 +116,20 @@ pub fn labelled_with_pieces(
             groups.entry(labels[i]).or_default().push(i);
         }
     }
+    Ok(groups)
+}
+
+/// The points of cluster `label` of a labelled clusters cloud (a `uint32` field
+/// `label`, ground-aligned, as the segmenter publishes it) with its pieces among the
+/// other clusters ([`join_pieces`]; none when `params.join_m` is 0), as indices into
+/// the cloud: the cluster's first, then each piece's. Points with a coordinate that is
+/// not finite belong to no cluster. `Err` when the cloud has no label field.
+pub fn labelled_with_pieces(
+    cloud: &Cloud,
+    label: u32,
+    params: &PieceParams,
+) -> Result<Vec<usize>, String> {
+    let mut groups = label_groups(cloud)?;
     let object = groups.remove(&label).unwrap_or_default();
     if params.join_m <= 0.0 || object.is_empty() {
         return Ok(object);
