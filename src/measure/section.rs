@@ -263,7 +263,8 @@ pub const FLOOR_REACH: f64 = 0.12;
 /// (4 % of the depth) and often beyond [`FLOOR_REACH`]; the ellipse trunk, whose
 /// sections are ellipses, keeps its ellipse.
 pub fn underside_floor(points: &[[f64; 2]]) -> Option<[f64; 2]> {
-    let (ellipse, lower, height) = ellipse_bottom(points)?;
+    let (ellipse, lower) = ellipse_bottom(points)?;
+    let height = ellipse.height;
     let floor = squarer_bottom(points, &ellipse)
         .map_or(ellipse.floor, |s| [s.centre[0], s.centre[1] - s.half[1]]);
     let seen_left = lower.iter().any(|p| p[0] < floor[0]);
@@ -273,16 +274,18 @@ pub fn underside_floor(points: &[[f64; 2]]) -> Option<[f64; 2]> {
     (seen_left && seen_right && bridged && floor.iter().all(|v| v.is_finite())).then_some(floor)
 }
 
-/// The algebraic ellipse of [`underside_floor`]: its bottom, centre and half axes.
+/// The algebraic ellipse of [`underside_floor`]: its bottom, centre and half axes, and
+/// the lowest point and seen height of the section it was fitted to.
 struct EllipseFit {
     floor: [f64; 2],
     centre: [f64; 2],
     half: [f64; 2],
+    lowest: f64,
+    height: f64,
 }
 
-/// The ellipse fitted to the lower [`FLOOR_FIT_HEIGHT`] of a section, with those points
-/// and the section's seen height.
-fn ellipse_bottom(points: &[[f64; 2]]) -> Option<(EllipseFit, Vec<[f64; 2]>, f64)> {
+/// The ellipse fitted to the lower [`FLOOR_FIT_HEIGHT`] of a section, with those points.
+fn ellipse_bottom(points: &[[f64; 2]]) -> Option<(EllipseFit, Vec<[f64; 2]>)> {
     use nalgebra::{Matrix4, Vector4};
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for p in points {
@@ -362,9 +365,10 @@ fn ellipse_bottom(points: &[[f64; 2]]) -> Option<(EllipseFit, Vec<[f64; 2]>, f64
             floor,
             centre,
             half,
+            lowest: lo[1],
+            height,
         },
         lower,
-        height,
     ))
 }
 
@@ -517,15 +521,10 @@ fn median(v: &[f64]) -> f64 {
 /// ellipse, better than the ellipse through the same points by the Bayesian information
 /// criterion ([`SQUARENESS_EVIDENCE`]), its exponent at least [`SQUARENESS_MIN`] from 2.
 fn squarer_bottom(points: &[[f64; 2]], ellipse: &EllipseFit) -> Option<Superellipse> {
-    let z = || points.iter().map(|p| p[1]);
-    let (lowest, top) = (
-        z().fold(f64::INFINITY, f64::min),
-        z().fold(f64::NEG_INFINITY, f64::max),
-    );
     let lower: Vec<[f64; 2]> = points
         .iter()
         .copied()
-        .filter(|p| p[1] <= lowest + SQUARENESS_FIT_HEIGHT * (top - lowest))
+        .filter(|p| p[1] <= ellipse.lowest + SQUARENESS_FIT_HEIGHT * ellipse.height)
         .collect();
     let start = Superellipse {
         centre: ellipse.centre,
@@ -816,7 +815,7 @@ mod tests {
         let pts = superellipse_section(1.6);
         let want = 0.7;
         // The ellipse alone stops short of the keel; the superellipse reaches it.
-        let (ellipse, _, _) = ellipse_bottom(&pts).expect("an ellipse");
+        let (ellipse, _) = ellipse_bottom(&pts).expect("an ellipse");
         assert!(ellipse.floor[1] > want + 0.008, "{:?}", ellipse.floor);
         let [_, z] = underside_floor(&pts).expect("bridged");
         assert!((z - want).abs() < 0.004, "{z} vs {want}");
@@ -824,14 +823,13 @@ mod tests {
 
     #[test]
     fn a_squarer_section_is_bridged_by_its_superellipse() {
-        use std::f64::consts::PI;
-        let (a, b, n) = (0.2, 0.3, 2.6);
+        let (b, n) = (0.3, 2.6);
         let pts = superellipse_section(n);
         let want = 1.0 - b;
         let lowest = pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
         assert!(lowest - want > 0.01, "the bottom is not seen");
         // The ellipse alone bottoms out well below the flat underside.
-        let (ellipse, _, _) = ellipse_bottom(&pts).expect("an ellipse");
+        let (ellipse, _) = ellipse_bottom(&pts).expect("an ellipse");
         assert!(ellipse.floor[1] < want - 0.008, "{:?}", ellipse.floor);
         let [t, z] = underside_floor(&pts).expect("bridged");
         assert!((z - want).abs() < 0.004, "{z} vs {want}");
@@ -845,16 +843,8 @@ mod tests {
         let fit = fit_superellipse(&pts, start, true).expect("a fit");
         assert!((fit.n - n).abs() < 0.15, "{fit:?}");
         // An elliptic section keeps its ellipse: the exponent does not pay for itself.
-        let round: Vec<[f64; 2]> = (0..900)
-            .map(|k| {
-                let th = -PI / 2.0
-                    + 30f64.to_radians()
-                    + (2.0 * PI - 60f64.to_radians()) * k as f64 / 899.0;
-                let e = 0.003 * (k as f64 * 7.31).sin();
-                [(a + e) * th.cos(), 1.0 + (b + e) * th.sin()]
-            })
-            .collect();
-        let (ellipse, _, _) = ellipse_bottom(&round).expect("an ellipse");
+        let round = superellipse_section(2.0);
+        let (ellipse, _) = ellipse_bottom(&round).expect("an ellipse");
         assert!(squarer_bottom(&round, &ellipse).is_none());
     }
 
