@@ -41,11 +41,26 @@ pub fn convex_hull(points: &[[f64; 2]]) -> (f64, Vec<[f64; 2]>) {
 }
 
 /// The `q` quantile (0..=1, nearest rank) of `values`, which are reordered (partly: a
-/// selection, not a sort; `measure::axis::quantile` sorts); NaN when empty.
+/// selection, not a sort); NaN when empty.
 pub fn quantile(values: &mut [f64], q: f64) -> f64 {
     if values.is_empty() {
         return f64::NAN;
     }
     let k = ((values.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
     *values.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_by_nearest_rank() {
+        let mut v = vec![3.0, 1.0, 2.0, 5.0, 4.0];
+        assert_eq!(quantile(&mut v, 0.0), 1.0);
+        assert_eq!(quantile(&mut v, 0.5), 3.0);
+        assert_eq!(quantile(&mut v, 1.0), 5.0);
+        assert_eq!(quantile(&mut v, 0.7), 4.0);
+        assert!(quantile(&mut [], 0.5).is_nan());
+    }
 }

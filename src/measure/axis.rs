@@ -8,6 +8,7 @@
 //! (what overhangs beyond each pair of legs) need them.
 
 use super::MeasureError;
+use crate::geometry::quantile;
 use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 
 /// The principal frame of a set of ground-projected points.
@@ -22,15 +23,6 @@ pub struct Principal {
     /// Robust extents (2nd to 98th percentile) along the major and minor axes, metres.
     pub length_m: f64,
     pub width_m: f64,
-}
-
-/// The `q` quantile (0..1) of `v` (reordered in place), by nearest rank.
-pub fn quantile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
-    *v.select_nth_unstable_by(i, f64::total_cmp).1
 }
 
 /// The principal frame of `xy`; an error when it is not elongated (length at most
@@ -112,14 +104,5 @@ mod tests {
             principal(&sq, 1.3),
             Err(MeasureError::NoAxis { .. })
         ));
-    }
-
-    #[test]
-    fn quantiles() {
-        let mut v = vec![3.0, 1.0, 2.0, 5.0, 4.0];
-        assert_eq!(quantile(&mut v, 0.0), 1.0);
-        assert_eq!(quantile(&mut v, 0.5), 3.0);
-        assert_eq!(quantile(&mut v, 1.0), 5.0);
-        assert!(quantile(&mut [], 0.5).is_nan());
     }
 }

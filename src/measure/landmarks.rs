@@ -370,7 +370,7 @@ fn point_spacing(pts: &[P3]) -> f64 {
         .step_by(step)
         .filter_map(|i| nearest(i).map(|n| f64::from(n).sqrt()))
         .collect();
-    let m = super::axis::quantile(&mut d, 0.5);
+    let m = crate::geometry::quantile(&mut d, 0.5);
     if m.is_finite() {
         m
     } else {

@@ -513,7 +513,7 @@ pub fn fit_superellipse(
 /// The median of `v` (by nearest rank; NaN when empty).
 fn median(v: &[f64]) -> f64 {
     let mut sorted = v.to_vec();
-    crate::measure::axis::quantile(&mut sorted, 0.5)
+    crate::geometry::quantile(&mut sorted, 0.5)
 }
 
 /// The superellipse of [`underside_floor`] where the section is squarer (or more
