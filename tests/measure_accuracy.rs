@@ -411,6 +411,39 @@ fn a_sheep_walking_keeps_its_head_end() {
     }
 }
 
+/// Bulls in a crush, seen by the rig, whose chest's front the middle rail's shadow cuts
+/// (`accuracy --cattle 50 --sheep 30 --seed 20261225 --mode rig --crush`, ellipsoids
+/// cattle 2, 9 and 14; `--seed 9001`, loft cattle 30 and 46): the bands under the shadow
+/// reached short of the chest's front above it, the chest was taken for the neck and
+/// body length read 10-22 % short. Now every band is judged for the neck against the
+/// chest of its own stretch between such gaps (`SHADOW_BANDS`).
+#[test]
+fn in_a_crush_the_chest_above_the_rails_shadow_is_not_the_neck() {
+    let params = MeasureParams::default();
+    let setup = accuracy::RangeSetup {
+        crush: true,
+        ..Default::default()
+    };
+    for (trunk, seed, index) in [
+        (Trunk::Ellipsoids, 20_261_225, 2),
+        (Trunk::Ellipsoids, 20_261_225, 9),
+        (Trunk::Ellipsoids, 20_261_225, 14),
+        (Trunk::Loft, 9001, 30),
+        (Trunk::Loft, 9001, 46),
+    ] {
+        let case = accuracy::case_of(Species::Cattle, trunk, seed, index);
+        let o = accuracy::run_with(&case, Mode::Rig, &params, &setup).expect("the chain runs");
+        let m = o.measured.as_ref().expect("measured");
+        let error = (m.body_length_m - o.truth.body_length) / o.truth.body_length;
+        assert!(
+            error.abs() < 0.02,
+            "{trunk:?} seed {seed} cattle {index}: body length {:.3} m, truth {:.3} m",
+            m.body_length_m,
+            o.truth.body_length
+        );
+    }
+}
+
 /// A lamb in the rig whose chest's front is hidden below its neck (`accuracy --cattle 0
 /// --sheep 28 --seed 20261225 --mode rig --trunk loft`, sheep 27): twelve points in
 /// three bands, whose fit put the point of shoulder 0.21 m beyond them and body length

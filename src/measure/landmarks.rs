@@ -135,6 +135,28 @@ const END_EXTRAPOLATION_MAX: f64 = 0.25;
 /// the crest's plane ([`super::profile::symmetric_cap_vertex`]).
 const ONE_SIDED_SHARE: f64 = 0.2;
 
+/// A band of the chest's front holding fewer than this share of the median band's
+/// points (a rail's shadow in a crush) does not say where the front is: its reach is not
+/// read for the neck (its points are still fitted).
+const SPARSE_BAND_SHARE: f64 = 0.25;
+
+/// A gap of more than this many bands (missing or sparse) in the chest's front parts
+/// the bands below it from those above: a band is judged for the neck against the
+/// chest of its own stretch. In a crush the middle rail's shadow leaves such a gap, and
+/// the bands under it, cut by the shadow, reached up to 0.2 m short of the chest's front
+/// above it: the chest above was taken for the neck, and the point of shoulder read on
+/// the few bands below (`accuracy --cattle 50 --sheep 30 --seed 20261225 --mode rig
+/// --trunk ellipsoids --crush`: bulls 2, 9 and 14 at body length -22.4, -10.6 and
+/// -18.8 %).
+const SHADOW_BANDS: usize = 2;
+
+/// Across such a gap, a band is still ahead of the chest below it when it reaches more
+/// than this many leg bases beyond it: a neck or a lowered head (0.64 leg bases on a
+/// lamb whose two sparse bands parted its chest from its head, `--seed 31001 --mode rig`
+/// sheep 8), where the bulls' chests above the shadow reached at most 0.15 beyond the
+/// bands below.
+const SHADOW_JUMP: f64 = 0.3;
+
 /// Length of the columns the back's crest is read in, point spacings (at least
 /// [`CREST_COLUMN_MIN_M`]).
 const CREST_COLUMN: f64 = 2.5;
@@ -907,8 +929,22 @@ pub fn measure_points(
             withers_z - 0.1 * chest_depth,
             true,
         );
-        let reach_of = |r: &Vec<Sz>| r.last().map_or(f64::NEG_INFINITY, |p| p[0]);
-        let reach: Vec<f64> = runs.iter().map(|r| reach_of(&r.1)).collect();
+        // A band holding a small share of a band's usual points tells nothing of where
+        // the front is (`SPARSE_BAND_SHARE`).
+        let mut counts: Vec<f64> = runs.iter().map(|r| r.1.len() as f64).collect();
+        let usual = crate::geometry::quantile(&mut counts, 0.5);
+        let sparse: Vec<bool> = runs
+            .iter()
+            .map(|r| (r.1.len() as f64) < SPARSE_BAND_SHARE * usual)
+            .collect();
+        let reach: Vec<f64> = runs
+            .iter()
+            .zip(&sparse)
+            .map(|(r, &thin)| match r.1.last() {
+                Some(p) if !thin => p[0],
+                _ => f64::NEG_INFINITY,
+            })
+            .collect();
         // The neck: the outline comes forward, more than a tenth of the leg base ahead
         // of the chest's bands a tenth of the chest depth or more below, in two bands at
         // most two apart (the chest's front rises more slowly; a neck that leaves the
@@ -918,18 +954,34 @@ pub fn measure_points(
         // A band is ahead when it reaches more than `jump` beyond every band at least
         // `lag` below that was not itself ahead: a single band that catches the neck
         // through a gap in the sparse rows of one view does not raise the chest's front
-        // for the bands above it.
+        // for the bands above it. The chest it is judged against is that of its own
+        // stretch between gaps (`SHADOW_BANDS`), or across a gap only for a jump no
+        // chest makes (`SHADOW_JUMP`).
         let mut ahead = vec![false; reach.len()];
         let mut chest_max = vec![f64::NEG_INFINITY; reach.len()];
-        let mut running = f64::NEG_INFINITY;
-        for i in 0..reach.len() {
-            if i >= lag {
-                if !ahead[i - lag] {
-                    running = running.max(reach[i - lag]);
+        // The stretch of bands each band is in, between gaps.
+        let mut stretch = vec![0usize; reach.len()];
+        let (mut last_z, mut k) = (f64::NAN, 0);
+        for (i, r) in runs.iter().enumerate() {
+            if reach[i].is_finite() {
+                if r.0 - last_z > SHADOW_BANDS as f64 * band + 1e-9 {
+                    k += 1;
                 }
-                chest_max[i] = running;
-                ahead[i] = reach[i] - running > jump;
+                last_z = r.0;
             }
+            stretch[i] = k;
+        }
+        for i in lag..reach.len() {
+            let chest = |same: bool| {
+                (0..=i - lag)
+                    .filter(|&j| !ahead[j] && (stretch[j] == stretch[i]) == same)
+                    .map(|j| reach[j])
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            let (same, below) = (chest(true), chest(false));
+            let across = below.is_finite() && reach[i] - below > SHADOW_JUMP * base;
+            chest_max[i] = if same.is_finite() { same } else { below };
+            ahead[i] = (same.is_finite() && reach[i] - same > jump) || across;
         }
         // The neck: the first band ahead that another band ahead follows within two
         // bands, or one of the last two bands.
