@@ -28,7 +28,8 @@
 //!    rump width (both sides seen);
 //! 8. the point of shoulder: the most forward point of the chest's front below the neck
 //!    (the outline, read in horizontal bands from `FRONT_FROM` of the chest depth up,
-//!    jumps forward where the neck leaves the chest); the pin bone: the rear-most point
+//!    jumps forward where the neck leaves the chest, judged within each stretch of
+//!    bands between gaps such as a rail's shadow); the pin bone: the rear-most point
 //!    of the rear between the trunk's underside and the hips. Each is the vertex of a
 //!    quadric fitted to the cap of the end surface's points (the trunk in each band
 //!    ends at a gap of two point spacings: a head hanging in front is not trunk). An
