@@ -915,10 +915,18 @@ pub fn measure_points(
         let at_end = runs.len() > 1 && (z >= hi - band || z <= lo + band);
         Some(([out, t, z], n, at_end, out - far))
     };
-    let unseen = |what: &str, beyond: f64| {
-        format!(
-            "{what} not measured: the end's fit reaches {beyond:.2} m beyond its seen points (more than {END_EXTRAPOLATION_MAX} leg bases): the end was not seen"
-        )
+    // An end whose vertex lies too far beyond its seen points is not placed
+    // (`END_EXTRAPOLATION_MAX`), with a note.
+    let placed = |vertex: Option<(Sz, usize, bool, f64)>, what: &str, notes: &mut Vec<String>| {
+        let v = vertex?;
+        if v.3 > END_EXTRAPOLATION_MAX * base {
+            notes.push(format!(
+                "{what} not measured: the end's fit reaches {:.2} m beyond its seen points (more than {END_EXTRAPOLATION_MAX} leg bases): the end was not seen",
+                v.3
+            ));
+            return None;
+        }
+        Some(v)
     };
     let mut shoulder = None;
     if withers_z.is_finite() && chest_depth.is_finite() {
@@ -934,15 +942,10 @@ pub fn measure_points(
         // the front is (`SPARSE_BAND_SHARE`).
         let mut counts: Vec<f64> = runs.iter().map(|r| r.1.len() as f64).collect();
         let usual = crate::geometry::quantile(&mut counts, 0.5);
-        let sparse: Vec<bool> = runs
-            .iter()
-            .map(|r| (r.1.len() as f64) < SPARSE_BAND_SHARE * usual)
-            .collect();
         let reach: Vec<f64> = runs
             .iter()
-            .zip(&sparse)
-            .map(|(r, &thin)| match r.1.last() {
-                Some(p) if !thin => p[0],
+            .map(|r| match r.1.last() {
+                Some(p) if r.1.len() as f64 >= SPARSE_BAND_SHARE * usual => p[0],
                 _ => f64::NEG_INFINITY,
             })
             .collect();
@@ -1008,20 +1011,15 @@ pub fn measure_points(
             .filter(|(_, a)| !**a)
             .map(|(r, _)| r.clone())
             .collect();
-        match end_vertex(&chest_front, true) {
-            Some((_, _, _, beyond)) if beyond > END_EXTRAPOLATION_MAX * base => {
-                notes.push(unseen("point of shoulder", beyond));
+        let vertex = end_vertex(&chest_front, true);
+        if let Some((b, n, at_end, _)) = placed(vertex, "point of shoulder", &mut notes) {
+            if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
+                notes.push(
+                    "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
+                );
+                confidence *= 0.85;
             }
-            Some((b, n, at_end, _)) => {
-                if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
-                    notes.push(
-                        "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
-                    );
-                    confidence *= 0.85;
-                }
-                shoulder = Some((b, n));
-            }
-            None => {}
+            shoulder = Some((b, n));
         }
     }
     let mut pin = None;
@@ -1029,12 +1027,10 @@ pub fn measure_points(
         // The pin bones: the rear-most point of the rear between the trunk's underside
         // and the hips.
         let runs = runs_of(hip_z - 0.9 * chest_depth, hip_z - 0.05 * chest_depth, false);
-        match end_vertex(&runs, false) {
-            Some((_, _, _, beyond)) if beyond > END_EXTRAPOLATION_MAX * base => {
-                notes.push(unseen("pin bone", beyond));
-            }
-            Some(([out, t, z], n, _, _)) => pin = Some(([-out, t, z], n)),
-            None => {}
+        if let Some(([out, t, z], n, _, _)) =
+            placed(end_vertex(&runs, false), "pin bone", &mut notes)
+        {
+            pin = Some(([-out, t, z], n));
         }
     }
     let body_length = match (&shoulder, &pin) {
