@@ -699,6 +699,45 @@ fn scan_bin(args: &[&str]) -> Result<(bool, String, String)> {
     ))
 }
 
+/// The mesh cow without its legs: the Leg-labelled points take the legs' tops out of
+/// the chest's front, whose lowest bands then hold under a fifth of the neck's points.
+/// Those bands were not read, the neck was taken for the chest and the point of
+/// shoulder read on the lowered head (body length +16.8 % against the floored scan).
+/// The thin bands now judge the neck above them, for a neck's jump.
+#[test]
+fn legless_mesh_cow_reads_its_chest_not_its_neck() -> Result<()> {
+    let cow = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/animals/dairy_cow.ply"
+    );
+    let (views, truth) = rig_with("cattle", "", 3, &[("animal.mesh", cow)])?;
+    let params = ScanParams::default();
+    let dir = tmp()?;
+    let with_floor = floored(dir.path(), &views, Species::Cattle, &params)?;
+    let w = random_rigid(42);
+    let points: Vec<[f32; 3]> = fused(&views, &w, |l| l.is_animal() && l != Label::Leg)
+        .iter()
+        .map(|p| p.map(|v| v as f32))
+        .collect();
+    let given = scan_points(
+        &points,
+        1,
+        Species::Cattle,
+        GroundHint::Plane(world_floor(&w)),
+        &params,
+    )?;
+    let (a, b) = (
+        given.body_size().body_length_m,
+        with_floor.body_size().body_length_m,
+    );
+    assert!(
+        ((a - b) / truth.body_length).abs() < 0.005,
+        "legless {a:.3} m, floored {b:.3} m, truth {:.3} m",
+        truth.body_length
+    );
+    Ok(())
+}
+
 /// A legless, floorless animal as a text scan in a z-down frame.
 fn legless(dir: &Path) -> Result<(PathBuf, Rigid)> {
     let (views, _) = rig("cattle", "bull", 4)?;

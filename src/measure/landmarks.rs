@@ -141,6 +141,19 @@ const ONE_SIDED_SHARE: f64 = 0.2;
 /// read for the neck (its points are still fitted).
 const SPARSE_BAND_SHARE: f64 = 0.25;
 
+/// Sparse bands still serve as the chest's front to judge the bands above by, for a
+/// jump of more than [`SHADOW_JUMP`], when no fuller band lies below and at least
+/// [`THIN_REFERENCE_BANDS`] of them hold at least this share of the median band's
+/// points: a legless cloud whose legs' tops were cut from the chest's front (the mesh
+/// cow of `tests/scan.rs`, four lower chest bands holding 0.17-0.19 of the median, the
+/// neck's bands above full) had its neck taken for the chest, body length +16.8 %. The
+/// few points a crush rail's shadow leaves in a band or two say nothing (`accuracy
+/// --seed 20261225 --mode rig --crush`: bull 2's two bands of 1-2 points, 0.02-0.04 of
+/// the median, and loft bull 14's one band of 5, 0.1, 0.4 m behind the chest above:
+/// body length -22.4 and -21.1 % when they were read).
+const THIN_REFERENCE_SHARE: f64 = 0.1;
+const THIN_REFERENCE_BANDS: usize = 3;
+
 /// A gap of more than this many bands (missing or sparse) in the chest's front parts
 /// the bands below it from those above: a band is judged for the neck against the
 /// chest of its own stretch. In a crush the middle rail's shadow leaves such a gap, and
@@ -942,10 +955,15 @@ pub fn measure_points(
         // the front is (`SPARSE_BAND_SHARE`).
         let mut counts: Vec<f64> = runs.iter().map(|r| r.1.len() as f64).collect();
         let usual = crate::geometry::quantile(&mut counts, 0.5);
+        let sparse: Vec<bool> = runs
+            .iter()
+            .map(|r| (r.1.len() as f64) < SPARSE_BAND_SHARE * usual)
+            .collect();
         let reach: Vec<f64> = runs
             .iter()
-            .map(|r| match r.1.last() {
-                Some(p) if r.1.len() as f64 >= SPARSE_BAND_SHARE * usual => p[0],
+            .zip(&sparse)
+            .map(|(r, &thin)| match r.1.last() {
+                Some(p) if !thin => p[0],
                 _ => f64::NEG_INFINITY,
             })
             .collect();
@@ -983,8 +1001,31 @@ pub fn measure_points(
                     .fold(f64::NEG_INFINITY, f64::max)
             };
             let (same, below) = (chest(true), chest(false));
-            let across = below.is_finite() && reach[i] - below > SHADOW_JUMP * base;
-            chest_max[i] = if same.is_finite() { same } else { below };
+            // No band below holds enough points to judge by: the sparse ones that hold
+            // some (`THIN_REFERENCE_SHARE`) do, for a jump no chest makes (the chest's
+            // front thinned by the cut of the legs, a neck far ahead of it).
+            let thin_bands: Vec<f64> = if same.is_finite() || below.is_finite() {
+                Vec::new()
+            } else {
+                (0..=i - lag)
+                    .filter(|&j| {
+                        sparse[j] && runs[j].1.len() as f64 >= THIN_REFERENCE_SHARE * usual
+                    })
+                    .filter_map(|j| runs[j].1.last().map(|p| p[0]))
+                    .collect()
+            };
+            let thin = if thin_bands.len() >= THIN_REFERENCE_BANDS {
+                thin_bands.into_iter().fold(f64::NEG_INFINITY, f64::max)
+            } else {
+                f64::NEG_INFINITY
+            };
+            let across = [below, thin]
+                .iter()
+                .any(|r| r.is_finite() && reach[i] - r > SHADOW_JUMP * base);
+            chest_max[i] = [same, below, thin]
+                .into_iter()
+                .find(|r| r.is_finite())
+                .unwrap_or(f64::NEG_INFINITY);
             ahead[i] = (same.is_finite() && reach[i] - same > jump) || across;
         }
         // The neck: the first band ahead that another band ahead follows within two
