@@ -444,6 +444,37 @@ fn in_a_crush_the_chest_above_the_rails_shadow_is_not_the_neck() {
     }
 }
 
+/// A crush's post in the animal's cluster (a lowered head touches the front one) is a
+/// column of points from the floor up, like a leg, and held more of the leg band's
+/// points than the front legs the low rail hid (`accuracy --cattle 50 --sheep 20 --seed
+/// 9001 --mode rig --crush`: calf 49 and ram 5, both trunks): it was taken for the front
+/// legs, the head end read at the tail and body length 23-30 % long. The segmenter now
+/// takes out the posts the rails end at with the rails.
+#[test]
+fn a_crush_post_is_not_taken_for_the_front_legs() {
+    let params = MeasureParams::default();
+    let setup = accuracy::RangeSetup {
+        crush: true,
+        ..Default::default()
+    };
+    for (species, trunk, index) in [
+        (Species::Cattle, Trunk::Ellipsoids, 49),
+        (Species::Sheep, Trunk::Ellipsoids, 5),
+        (Species::Cattle, Trunk::Loft, 49),
+    ] {
+        let case = accuracy::case_of(species, trunk, 9001, index);
+        let o = accuracy::run_with(&case, Mode::Rig, &params, &setup).expect("the chain runs");
+        let m = o.measured.as_ref().expect("measured");
+        let error = (m.body_length_m - o.truth.body_length) / o.truth.body_length;
+        assert!(
+            error.abs() < 0.02,
+            "{species:?} {trunk:?} {index}: body length {:.3} m, truth {:.3} m",
+            m.body_length_m,
+            o.truth.body_length
+        );
+    }
+}
+
 /// A lamb in the rig whose chest's front is hidden below its neck (`accuracy --cattle 0
 /// --sheep 28 --seed 20261225 --mode rig --trunk loft`, sheep 27): twelve points in
 /// three bands, whose fit put the point of shoulder 0.21 m beyond them and body length

@@ -6,7 +6,7 @@
 //! |---|---|---|
 //! | ground plane | [`ransac`] | `RandomSampleConsensus` + `SACMODEL_PERPENDICULAR_PLANE`, `refineModel` |
 //! | walls (`plane.extra_planes`) | [`ransac`] | the same with `SACMODEL_PARALLEL_PLANE` |
-//! | rails (`rails.min_length`, off by default) | [`rails`] | none (long thin horizontal bars taken out before the clusters) |
+//! | rails (`rails.min_length`, off by default) | [`rails`] | none (long thin horizontal bars, and the posts they end at, taken out before the clusters) |
 //! | clusters | [`cluster`] | `EuclideanClusterExtraction` (the same partition) |
 //! | an object's pieces (for the measurer's input, not the segmenter's output) | [`pieces`] | none |
 //!
@@ -62,7 +62,7 @@ use thiserror::Error;
 /// | `extra_planes` | 0 | walls to remove after the ground |
 /// | `extra_min_inliers` | 1000 | a smaller plane is not removed (and ends the search) |
 /// | `extra_eps_rad` | 10° | a wall's normal within this of horizontal |
-/// | `rails_min_length_m` | 0 (off) | bars at least this long, thin and horizontal, are taken out before the clusters ([`rails`]) |
+/// | `rails_min_length_m` | 0 (off) | bars at least this long, thin and horizontal, and the posts they end at, are taken out before the clusters ([`rails`]) |
 /// | `cluster` | 0.05 m, 50, 1,000,000 | the Euclidean clusters |
 /// | `ground_frame_id` | `ground` | frame_id of the clusters cloud |
 #[derive(Debug, Clone, PartialEq)]
@@ -136,6 +136,8 @@ pub struct Segmentation {
     pub extra_planes: Vec<([f64; 4], usize)>,
     /// Rails removed (`rails_min_length_m`), in the input frame.
     pub rails: Vec<rails::Rail>,
+    /// The posts those rails end at, removed with them.
+    pub posts: Vec<rails::Post>,
     /// Kept clusters, largest first, input indices ascending.
     pub clusters: Vec<Vec<usize>>,
     /// Sizes of components dropped for exceeding `cluster.max_size`.
@@ -239,10 +241,18 @@ pub fn segment(cloud: &Cloud, params: &SegmentParams) -> Result<Segmentation, Se
         for (&i, on) in rest.iter().zip(rails::on_rails(&sub, &found)) {
             is_plane[i] |= on;
         }
-        found
+        // The posts they end at, among the points left.
+        let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
+        let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
+        let (posts, on) = rails::find_posts(&sub, normal, &found);
+        for (&i, on) in rest.iter().zip(on) {
+            is_plane[i] |= on;
+        }
+        (found, posts)
     } else {
-        Vec::new()
+        (Vec::new(), Vec::new())
     };
+    let (rails, posts) = rails;
     let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
     let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
     let found = euclidean_clusters(&sub, &params.cluster)?;
@@ -276,6 +286,7 @@ pub fn segment(cloud: &Cloud, params: &SegmentParams) -> Result<Segmentation, Se
         ground_inliers,
         extra_planes: extra,
         rails,
+        posts,
         clusters,
         too_large: found.too_large,
         ground_from_camera: ground_from_camera(ground),
@@ -482,7 +493,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         dbl(
             "rails.min_length",
             d.rails_min_length_m,
-            "bars at least this long (m), thin and within 15 degrees of horizontal (a crush's rails) are taken out before the clusters; 0: off",
+            "bars at least this long (m), thin and within 15 degrees of horizontal (a crush's rails) are taken out before the clusters, with the posts they end at; 0: off",
         ),
         dbl(
             "cluster.tolerance",

@@ -19,6 +19,11 @@
 //! 5. every point within [`RAIL_RADIUS_M`] of a rail's axis, between its ends, goes
 //!    with it (the rail's whole surface, and a flying pixel at its edge).
 //!
+//! [`find_posts`] then takes out the posts the rails end at: vertical bars from the
+//! floor up, which in an animal's cluster read as a leg (a lowered head touches the
+//! crush's front post), found about the vertical through each rail's end where they
+//! stand free.
+//!
 //! Off unless `min_length_m` is above zero (the segmenter's `rails.min_length`): the
 //! default partition stays PCL's.
 
@@ -193,6 +198,110 @@ pub fn on_rails(points: &[[f32; 3]], rails: &[Rail]) -> Vec<bool> {
         .collect()
 }
 
+/// A post is looked for about the vertical through each end of a rail, within this
+/// horizontal distance (metres) of it: a rail's linear points stop short of the post it
+/// ends at (their balls there hold the post's surface), and its end lies within a post's
+/// radius of the post's axis.
+pub const POST_SEARCH_M: f64 = 0.12;
+/// Points within this horizontal distance (metres) of a post's axis are the post's (a
+/// crush's posts are 5 cm pipes).
+pub const POST_RADIUS_M: f64 = 0.08;
+/// A post is judged in height slices this thick (metres): a slice is the post's where
+/// it stands free, the ring from [`POST_RADIUS_M`] to twice that about the axis holding
+/// at most [`RAIL_MAX_RING`] points per point within it (where a head or a flank
+/// touches the post, the slice stays: the animal is not cut).
+pub const POST_SLICE_M: f64 = 0.1;
+/// Fewest free slices of a post.
+pub const POST_MIN_SLICES: usize = 3;
+
+/// A post found: the vertical through `foot` (on its axis, the input frame), and the
+/// height ranges (along up, from `foot`) where it stands free and its points were taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Post {
+    pub foot: [f64; 3],
+    pub free: Vec<[f64; 2]>,
+    pub points: usize,
+}
+
+/// The posts the `rails` end at (a crush's or a gate's frame) among `points` (those
+/// left after the rails), `up` the ground's unit normal, and which points are theirs.
+///
+/// A rail's post is a vertical bar at its end: as tall as the panel, as thin as a pipe,
+/// and like a leg (a column of points from the floor up), so that once in an animal's
+/// cluster it is read as one, and the animal's ends from it. No leg stands at the end
+/// of a rail: the rails run past the animal, or end behind it where it hides them, a
+/// panel's clearance or more from its legs. About the vertical through each rail end,
+/// the points within [`POST_SEARCH_M`] give the axis (their horizontal centroid); the
+/// points within [`POST_RADIUS_M`] of it, in the [`POST_SLICE_M`] slices where it stands
+/// free, are the post's, when at least [`POST_MIN_SLICES`] slices are.
+pub fn find_posts(points: &[[f32; 3]], up: [f64; 3], rails: &[Rail]) -> (Vec<Post>, Vec<bool>) {
+    let mut taken = vec![false; points.len()];
+    let mut posts = Vec::new();
+    let up = Vector3::from(up).normalize();
+    let v = |p: &[f32; 3]| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+    // The horizontal offset from the vertical through `e`, and the height along it.
+    let split = |p: &[f32; 3], e: &Vector3<f64>| {
+        let d = v(p) - e;
+        let h = up.dot(&d);
+        (d - up * h, h)
+    };
+    for e in rails
+        .iter()
+        .flat_map(|r| [Vector3::from(r.a), Vector3::from(r.b)])
+    {
+        let near: Vec<Vector3<f64>> = points
+            .iter()
+            .map(|p| split(p, &e).0)
+            .filter(|o| o.norm() <= POST_SEARCH_M)
+            .collect();
+        if near.len() < RAIL_NEIGHBOURS {
+            continue;
+        }
+        let foot = e + near.iter().sum::<Vector3<f64>>() / near.len() as f64;
+        // Per slice: the points within the post's radius, and the ring's count.
+        let mut slices: std::collections::BTreeMap<i64, (Vec<usize>, usize)> =
+            std::collections::BTreeMap::new();
+        for (i, p) in points.iter().enumerate() {
+            let (o, h) = split(p, &foot);
+            let r = o.norm();
+            if r > 2.0 * POST_RADIUS_M {
+                continue;
+            }
+            let slot = slices.entry((h / POST_SLICE_M).floor() as i64).or_default();
+            if r <= POST_RADIUS_M {
+                slot.0.push(i);
+            } else {
+                slot.1 += 1;
+            }
+        }
+        let free: Vec<(i64, &Vec<usize>)> = slices
+            .iter()
+            .filter(|(_, (inner, ring))| {
+                inner.len() >= 2 && *ring as f64 <= RAIL_MAX_RING * inner.len() as f64
+            })
+            .map(|(k, (inner, _))| (*k, inner))
+            .collect();
+        if free.len() < POST_MIN_SLICES {
+            continue;
+        }
+        let mut post = Post {
+            foot: [foot.x, foot.y, foot.z],
+            free: Vec::new(),
+            points: 0,
+        };
+        for (k, inner) in free {
+            post.free
+                .push([k as f64 * POST_SLICE_M, (k + 1) as f64 * POST_SLICE_M]);
+            for &i in inner {
+                post.points += usize::from(!taken[i]);
+                taken[i] = true;
+            }
+        }
+        posts.push(post);
+    }
+    (posts, taken)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -263,6 +372,58 @@ mod tests {
         // Every pipe point goes, and no trunk or leg point.
         assert!(on[animal..].iter().all(|o| *o));
         assert_eq!(on[..animal].iter().filter(|o| **o).count(), 0);
+    }
+
+    /// The visible half of a vertical pipe of radius 5 cm at `(x, y)`, seen from -y,
+    /// from the floor to `top`, on a 1.5 cm grid.
+    fn post(pts: &mut Vec<[f32; 3]>, x: f64, y: f64, top: f64) {
+        let mut z = 0.02;
+        while z <= top {
+            for k in 0..7 {
+                let a = std::f64::consts::PI * (0.1 + 0.8 * f64::from(k) / 6.0);
+                pts.push([
+                    (x + 0.05 * a.cos()) as f32,
+                    (y - 0.05 * a.sin()) as f32,
+                    z as f32,
+                ]);
+            }
+            z += 0.015;
+        }
+    }
+
+    #[test]
+    fn the_posts_the_rails_end_at_are_found_and_the_legs_are_kept() {
+        let mut pts = Vec::new();
+        trunk(&mut pts);
+        let animal = pts.len();
+        // A crush panel in front of the trunk: posts at both ends, rails between.
+        for x in [-1.1, 1.1] {
+            post(&mut pts, x, -0.4, 1.25);
+        }
+        for z in [0.4, 0.8, 1.2] {
+            pipe(&mut pts, -1.1, 1.1, -0.4, z);
+        }
+        let up = [0.0, 0.0, 1.0];
+        let rails = find_rails(&pts, up, 1.0, 0.05).expect("clusters");
+        assert_eq!(rails.len(), 3, "{rails:?}");
+        let on = on_rails(&pts, &rails);
+        let rest: Vec<usize> = (0..pts.len()).filter(|&i| !on[i]).collect();
+        let sub: Vec<[f32; 3]> = rest.iter().map(|&i| pts[i]).collect();
+        let (posts, taken) = find_posts(&sub, up, &rails);
+        // Both posts (each found from the three rails' ends).
+        let mut feet: Vec<f64> = posts.iter().map(|p| p.foot[0]).collect();
+        feet.sort_by(f64::total_cmp);
+        feet.dedup_by(|a, b| (*a - *b).abs() < 0.05);
+        assert_eq!(feet.len(), 2, "{posts:?}");
+        for f in &feet {
+            assert!((f.abs() - 1.1).abs() < 0.05, "{posts:?}");
+        }
+        // Every post point left after the rails goes, and no trunk or leg point.
+        for (&i, t) in rest.iter().zip(&taken) {
+            assert_eq!(*t, i >= animal, "point {i} {:?}", pts[i]);
+        }
+        // No rails, no posts; a trunk alone has none.
+        assert!(find_posts(&sub, up, &[]).0.is_empty());
     }
 
     #[test]
