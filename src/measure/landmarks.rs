@@ -691,6 +691,11 @@ pub fn measure_points(
             chest_floor = Some([girth_s, t, -z]);
             floor_seen = inside;
             floor_t = inside.then_some(t);
+        } else if !reaches_cut {
+            notes.push(format!(
+                "chest floor not found: the girth section's lowest {:.0} mm hold too few points to fit its bottom",
+                1e3 * cap
+            ));
         }
         let cover = coverage(&chest);
         if floor_seen && cover >= params.both_sides_coverage {
@@ -1053,6 +1058,13 @@ pub fn measure_points(
             .map(|(r, _)| r.clone())
             .collect();
         let vertex = end_vertex(&chest_front, true);
+        if vertex.is_none() {
+            notes.push(format!(
+                "point of shoulder not found: no band of the chest's front below the neck ({} band(s) read, the neck from band {}) holds trunk points",
+                runs.len(),
+                neck_at.map_or("none".to_string(), |i| i.to_string())
+            ));
+        }
         if let Some((b, n, at_end, _)) = placed(vertex, "point of shoulder", &mut notes) {
             if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
                 notes.push(
@@ -1068,11 +1080,23 @@ pub fn measure_points(
         // The pin bones: the rear-most point of the rear between the trunk's underside
         // and the hips.
         let runs = runs_of(hip_z - 0.9 * chest_depth, hip_z - 0.05 * chest_depth, false);
-        if let Some(([out, t, z], n, _, _)) =
-            placed(end_vertex(&runs, false), "pin bone", &mut notes)
-        {
+        let vertex = end_vertex(&runs, false);
+        if vertex.is_none() {
+            notes.push("pin bone not found: no band of the rear between the trunk's underside and the hips holds trunk points".into());
+        }
+        if let Some(([out, t, z], n, _, _)) = placed(vertex, "pin bone", &mut notes) {
             pin = Some(([-out, t, z], n));
         }
+    }
+    if !(chest_depth.is_finite() && withers_z.is_finite() && hip_z.is_finite()) {
+        notes.push(format!(
+            "point of shoulder and pin bone not searched: their bands are placed by the {}",
+            if chest_depth.is_finite() {
+                "withers and the hips, one of which was not found"
+            } else {
+                "chest depth, and the chest floor was not found"
+            }
+        ));
     }
     let body_length = match (&shoulder, &pin) {
         (Some((a, _)), Some((b, _))) => ((a[0] - b[0]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
