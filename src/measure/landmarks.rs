@@ -1088,15 +1088,10 @@ pub fn measure_points(
             pin = Some(([-out, t, z], n));
         }
     }
-    if !(chest_depth.is_finite() && withers_z.is_finite() && hip_z.is_finite()) {
-        notes.push(format!(
-            "point of shoulder and pin bone not searched: their bands are placed by the {}",
-            if chest_depth.is_finite() {
-                "withers and the hips, one of which was not found"
-            } else {
-                "chest depth, and the chest floor was not found"
-            }
-        ));
+    if !chest_floor_z.is_finite() {
+        notes.push("point of shoulder and pin bone not searched: their bands are placed by the chest depth, and the chest floor was not found".into());
+    } else if !(withers_z.is_finite() && hip_z.is_finite()) {
+        notes.push("point of shoulder or pin bone not searched: their bands are placed from the withers and the hips, and one was not found".into());
     }
     let body_length = match (&shoulder, &pin) {
         (Some((a, _)), Some((b, _))) => ((a[0] - b[0]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),

@@ -229,7 +229,7 @@ pub fn segment(cloud: &Cloud, params: &SegmentParams) -> Result<Segmentation, Se
         }
     }
     // Off by default: the points are not gathered for it.
-    let rails = if params.rails_min_length_m > 0.0 {
+    let (rails, posts) = if params.rails_min_length_m > 0.0 {
         let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
         let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
         let found = rails::find_rails(
@@ -252,7 +252,6 @@ pub fn segment(cloud: &Cloud, params: &SegmentParams) -> Result<Segmentation, Se
     } else {
         (Vec::new(), Vec::new())
     };
-    let (rails, posts) = rails;
     let rest: Vec<usize> = (0..points.len()).filter(|&i| !is_plane[i]).collect();
     let sub: Vec<[f32; 3]> = rest.iter().map(|&i| points[i]).collect();
     let found = euclidean_clusters(&sub, &params.cluster)?;
