@@ -417,31 +417,37 @@ fn a_sheep_walking_keeps_its_head_end() {
 /// reached short of the chest's front above it, the chest was taken for the neck and
 /// body length read 10-22 % short. Now every band is judged for the neck against the
 /// chest of its own stretch between such gaps (`SHADOW_BANDS`).
-#[test]
-fn in_a_crush_the_chest_above_the_rails_shadow_is_not_the_neck() {
+/// Each `(species, trunk, seed, index)` animal of the rig in a crush reads its body
+/// length within 2 % of the truth.
+fn crush_rig_body_lengths_within_2_percent(cases: &[(Species, Trunk, u64, u64)]) {
     let params = MeasureParams::default();
     let setup = accuracy::RangeSetup {
         crush: true,
         ..Default::default()
     };
-    for (trunk, seed, index) in [
-        (Trunk::Ellipsoids, 20_261_225, 2),
-        (Trunk::Ellipsoids, 20_261_225, 9),
-        (Trunk::Ellipsoids, 20_261_225, 14),
-        (Trunk::Loft, 9001, 30),
-        (Trunk::Loft, 9001, 46),
-    ] {
-        let case = accuracy::case_of(Species::Cattle, trunk, seed, index);
+    for &(species, trunk, seed, index) in cases {
+        let case = accuracy::case_of(species, trunk, seed, index);
         let o = accuracy::run_with(&case, Mode::Rig, &params, &setup).expect("the chain runs");
         let m = o.measured.as_ref().expect("measured");
         let error = (m.body_length_m - o.truth.body_length) / o.truth.body_length;
         assert!(
             error.abs() < 0.02,
-            "{trunk:?} seed {seed} cattle {index}: body length {:.3} m, truth {:.3} m",
+            "{species:?} {trunk:?} seed {seed} animal {index}: body length {:.3} m, truth {:.3} m",
             m.body_length_m,
             o.truth.body_length
         );
     }
+}
+
+#[test]
+fn in_a_crush_the_chest_above_the_rails_shadow_is_not_the_neck() {
+    crush_rig_body_lengths_within_2_percent(&[
+        (Species::Cattle, Trunk::Ellipsoids, 20_261_225, 2),
+        (Species::Cattle, Trunk::Ellipsoids, 20_261_225, 9),
+        (Species::Cattle, Trunk::Ellipsoids, 20_261_225, 14),
+        (Species::Cattle, Trunk::Loft, 9001, 30),
+        (Species::Cattle, Trunk::Loft, 9001, 46),
+    ]);
 }
 
 /// A crush's post in the animal's cluster (a lowered head touches the front one) is a
@@ -452,27 +458,11 @@ fn in_a_crush_the_chest_above_the_rails_shadow_is_not_the_neck() {
 /// takes out the posts the rails end at with the rails.
 #[test]
 fn a_crush_post_is_not_taken_for_the_front_legs() {
-    let params = MeasureParams::default();
-    let setup = accuracy::RangeSetup {
-        crush: true,
-        ..Default::default()
-    };
-    for (species, trunk, index) in [
-        (Species::Cattle, Trunk::Ellipsoids, 49),
-        (Species::Sheep, Trunk::Ellipsoids, 5),
-        (Species::Cattle, Trunk::Loft, 49),
-    ] {
-        let case = accuracy::case_of(species, trunk, 9001, index);
-        let o = accuracy::run_with(&case, Mode::Rig, &params, &setup).expect("the chain runs");
-        let m = o.measured.as_ref().expect("measured");
-        let error = (m.body_length_m - o.truth.body_length) / o.truth.body_length;
-        assert!(
-            error.abs() < 0.02,
-            "{species:?} {trunk:?} {index}: body length {:.3} m, truth {:.3} m",
-            m.body_length_m,
-            o.truth.body_length
-        );
-    }
+    crush_rig_body_lengths_within_2_percent(&[
+        (Species::Cattle, Trunk::Ellipsoids, 9001, 49),
+        (Species::Sheep, Trunk::Ellipsoids, 9001, 5),
+        (Species::Cattle, Trunk::Loft, 9001, 49),
+    ]);
 }
 
 /// A lamb in the rig whose chest's front is hidden below its neck (`accuracy --cattle 0

@@ -933,10 +933,19 @@ pub fn measure_points(
         let at_end = runs.len() > 1 && (z >= hi - band || z <= lo + band);
         Some(([out, t, z], n, at_end, out - far))
     };
-    // An end whose vertex lies too far beyond its seen points is not placed
-    // (`END_EXTRAPOLATION_MAX`), with a note.
-    let placed = |vertex: Option<(Sz, usize, bool, f64)>, what: &str, notes: &mut Vec<String>| {
-        let v = vertex?;
+    // An end with no vertex (no band of `region` held trunk points), or whose vertex
+    // lies too far beyond its seen points (`END_EXTRAPOLATION_MAX`), is not placed, with
+    // a note.
+    let placed = |vertex: Option<(Sz, usize, bool, f64)>,
+                  what: &str,
+                  region: &str,
+                  notes: &mut Vec<String>| {
+        let Some(v) = vertex else {
+            notes.push(format!(
+                "{what} not found: no band of {region} holds trunk points"
+            ));
+            return None;
+        };
         if v.3 > END_EXTRAPOLATION_MAX * base {
             notes.push(format!(
                 "{what} not measured: the end's fit reaches {:.2} m beyond its seen points (more than {END_EXTRAPOLATION_MAX} leg bases): the end was not seen",
@@ -1057,15 +1066,13 @@ pub fn measure_points(
             .filter(|(_, a)| !**a)
             .map(|(r, _)| r.clone())
             .collect();
+        let region = format!(
+            "the chest's front below the neck ({} band(s) read, the neck from band {})",
+            runs.len(),
+            neck_at.map_or("none".to_string(), |i| i.to_string())
+        );
         let vertex = end_vertex(&chest_front, true);
-        if vertex.is_none() {
-            notes.push(format!(
-                "point of shoulder not found: no band of the chest's front below the neck ({} band(s) read, the neck from band {}) holds trunk points",
-                runs.len(),
-                neck_at.map_or("none".to_string(), |i| i.to_string())
-            ));
-        }
-        if let Some((b, n, at_end, _)) = placed(vertex, "point of shoulder", &mut notes) {
+        if let Some((b, n, at_end, _)) = placed(vertex, "point of shoulder", &region, &mut notes) {
             if at_end && b[2] > chest_floor_z + 0.5 * chest_depth {
                 notes.push(
                     "point of shoulder not seen as the front's extreme: the neck joins where the chest's front still rises; the front just below the neck is used".into(),
@@ -1080,11 +1087,10 @@ pub fn measure_points(
         // The pin bones: the rear-most point of the rear between the trunk's underside
         // and the hips.
         let runs = runs_of(hip_z - 0.9 * chest_depth, hip_z - 0.05 * chest_depth, false);
-        let vertex = end_vertex(&runs, false);
-        if vertex.is_none() {
-            notes.push("pin bone not found: no band of the rear between the trunk's underside and the hips holds trunk points".into());
-        }
-        if let Some(([out, t, z], n, _, _)) = placed(vertex, "pin bone", &mut notes) {
+        let region = "the rear between the trunk's underside and the hips";
+        if let Some(([out, t, z], n, _, _)) =
+            placed(end_vertex(&runs, false), "pin bone", region, &mut notes)
+        {
             pin = Some(([-out, t, z], n));
         }
     }

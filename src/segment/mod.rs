@@ -136,7 +136,8 @@ pub struct Segmentation {
     pub extra_planes: Vec<([f64; 4], usize)>,
     /// Rails removed (`rails_min_length_m`), in the input frame.
     pub rails: Vec<rails::Rail>,
-    /// The posts those rails end at, removed with them.
+    /// The posts those rails end at, removed with them (one per rail end that found one:
+    /// a post several rails end at is listed for each).
     pub posts: Vec<rails::Post>,
     /// Kept clusters, largest first, input indices ascending.
     pub clusters: Vec<Vec<usize>>,

@@ -225,6 +225,11 @@ pub struct Post {
 
 /// The posts the `rails` end at (a crush's or a gate's frame) among `points` (those
 /// left after the rails), `up` the ground's unit normal, and which points are theirs.
+/// A post is looked for at every rail end, so one that several rails end at is listed
+/// once for each (each search, from a slightly different end, takes the free slices it
+/// finds: a post searched once per panel kept more of its points in the animal's
+/// cluster on the crush rig, the calf and ram of `a_crush_post_is_not_taken_for_the_front_legs`
+/// moving by up to 0.6 points of chest width and 9.7 of rump width).
 ///
 /// A rail's post is a vertical bar at its end: as tall as the panel, as thin as a pipe,
 /// and like a leg (a column of points from the floor up), so that once in an animal's
